@@ -1,0 +1,1 @@
+"""Env configs and scripted experts (tasks). They never import the policy."""

@@ -1,0 +1,1 @@
+"""Evaluation: noise wrappers, robustness sweeps, statistics. Composes envs and policies."""

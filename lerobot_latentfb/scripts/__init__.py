@@ -1,0 +1,1 @@
+"""Thin draccus entry points for the latentfb-* commands."""
