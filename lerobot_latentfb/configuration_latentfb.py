@@ -1,0 +1,160 @@
+"""Configuration of the latentfb policy and its baselines (one flag: `--policy.head`)."""
+
+from dataclasses import dataclass, field
+
+from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
+from lerobot.optim import AdamConfig
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
+
+from lerobot_latentfb.errors import LatentFBError
+
+HEADS = ("latentfb", "mdn_fb", "mdn", "bc")
+SKILL_SELECTIONS = ("argmax", "sample")
+
+
+@PreTrainedConfig.register_subclass("latentfb")
+@dataclass
+class LatentFBConfig(PreTrainedConfig):
+    """Switching latent feedback controller (paper §III-B) and its baselines on one backbone.
+
+    Heads (`head`):
+      - `latentfb`: the full model (MDN+FB+SW): stochastic encoder q(z|o), decoder p(o|z), prior p(z),
+        switcher p(δ|z), goals G, gains K, u ~ N(K_c(g_c − z), σ_u(z, c)); trained on −ELBO (eq. 14).
+      - `mdn_fb`: the same feedback-law component means K_c(g_c − z) on a deterministic z = μ(o),
+        trained with the MDN likelihood only (no decoder, no KL terms).
+      - `mdn`: eq. 1, free component means μ_c(z) (robomimic / LIBERO GMM head), MDN likelihood.
+      - `bc`: deterministic MLP on the encoder trunk, MSE.
+    Inputs: `observation.state` and/or `observation.environment_state`, concatenated (normalised) into
+    the vector o that the encoder reads and the decoder reconstructs.
+    """
+
+    # Input / output structure.
+    n_obs_steps: int = 1  # observation history length; only the current frame is supported (paper FetchPush)
+    n_action_steps: int = 1  # actions executed per model call; 1 = one action per step, as in the paper
+
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "STATE": NormalizationMode.MEAN_STD,  # o: the decoder reconstructs the normalised state
+            "ENV": NormalizationMode.MEAN_STD,
+            "ACTION": NormalizationMode.MEAN_STD,  # u: the action law acts in normalised action units
+        }
+    )
+
+    # Model.
+    head: str = "latentfb"  # latentfb | mdn_fb | mdn | bc (see class docstring)
+    n_skills: int = 20  # C: number of skills / mixture components (paper FetchPush: 20)
+    latent_dim: int = 16  # S: latent state dimension (paper FetchPush: 16)
+    hidden_dims: tuple[int, ...] = (256, 256)  # encoder / decoder MLP widths (paper BC: 2 × 256)
+    std_floor: float = 1e-4  # floor added after softplus for every std (encoder σ, σ_u, Σ_dec, σ_z)
+    mdn_tanh_means: bool = False  # mdn only: tanh-bound the component means μ_c(z) (robomimic style)
+
+    # Loss (−ELBO of eq. 14; weights default to 1 = the paper's ELBO).
+    n_latent_samples: int = 10  # reparameterised z ~ q(z|o) samples per datapoint (authors' code: 10)
+    recon_weight: float = 1.0  # weight of E_q[log p(o|z)]
+    action_weight: float = 1.0  # weight of E_q[Σ_c q(δ=c|z,u) log p(u|δ=c,z)]
+    kl_z_weight: float = 1.0  # weight of KL(q(z|o) ‖ p(z))
+    kl_delta_weight: float = 1.0  # weight of E_q[KL(q(δ|z,u) ‖ p(δ|z))]
+
+    # Execution (Algorithm 1).
+    sample_latent: bool = False  # z ~ q(z|o) instead of its mean μ(o)
+    skill_selection: str = "argmax"  # argmax | sample: how c is drawn from p(δ|z)
+    sample_action: bool = False  # u ~ N(mean_c, σ_u) instead of the mean (False = low-noise eval)
+
+    # Training preset (paper: Adam, lr 1e-4).
+    optimizer_lr: float = 1e-4  # Adam learning rate
+    optimizer_weight_decay: float = 0.0  # Adam weight decay
+
+    # Hub: off by default, so training never asks for a repo id (LeRobot's default is True).
+    push_to_hub: bool = False
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.head not in HEADS:
+            raise LatentFBError("policy.head", f"one of {HEADS}", repr(self.head), "pass --policy.head=latentfb")
+        checks = {
+            "policy.n_skills": (self.n_skills, 1),
+            "policy.latent_dim": (self.latent_dim, 1),
+            "policy.n_latent_samples": (self.n_latent_samples, 1),
+            "policy.n_action_steps": (self.n_action_steps, 1),
+        }
+        for key, (value, low) in checks.items():
+            if not isinstance(value, int) or value < low:
+                raise LatentFBError(key, f"an integer ≥ {low}", repr(value), f"pass --{key}=<int ≥ {low}>")
+        if not self.std_floor > 0:
+            raise LatentFBError(
+                "policy.std_floor", "a positive float", repr(self.std_floor), "pass e.g. --policy.std_floor=1e-4"
+            )
+        if not self.hidden_dims or any(h < 1 for h in self.hidden_dims):
+            raise LatentFBError(
+                "policy.hidden_dims", "a non-empty list of positive ints", repr(self.hidden_dims),
+                "pass e.g. --policy.hidden_dims='[256,256]'",
+            )
+        if self.skill_selection not in SKILL_SELECTIONS:
+            raise LatentFBError(
+                "policy.skill_selection", f"one of {SKILL_SELECTIONS}", repr(self.skill_selection),
+                "pass --policy.skill_selection=argmax",
+            )
+        for key in ("recon_weight", "action_weight", "kl_z_weight", "kl_delta_weight"):
+            if getattr(self, key) < 0:
+                raise LatentFBError(f"policy.{key}", "a weight ≥ 0", repr(getattr(self, key)), "use 1.0")
+        if self.n_obs_steps != 1:
+            raise LatentFBError(
+                "policy.n_obs_steps", "1 (history encoders are not implemented yet)", repr(self.n_obs_steps),
+                "pass --policy.n_obs_steps=1",
+            )
+
+    @property
+    def has_skills(self) -> bool:
+        return self.head != "bc"
+
+    @property
+    def state_keys(self) -> list[str]:
+        """The low-dimensional inputs, in the fixed order they are concatenated into o."""
+        return [k for k in (OBS_STATE, OBS_ENV_STATE) if k in self.input_features]
+
+    @property
+    def obs_dim(self) -> int:
+        return sum(self.input_features[k].shape[0] for k in self.state_keys)
+
+    @property
+    def action_dim(self) -> int:
+        return self.output_features[ACTION].shape[0]
+
+    def validate_features(self) -> None:
+        """Called by the policy's __init__ (LeRobot never calls it)."""
+        if ACTION not in self.output_features:
+            raise LatentFBError(
+                "output_features", f"an '{ACTION}' feature", f"keys {sorted(self.output_features)}",
+                "use a dataset with an 'action' feature (or set policy.output_features)",
+            )
+        if not self.state_keys:
+            raise LatentFBError(
+                "input_features", f"'{OBS_STATE}' and/or '{OBS_ENV_STATE}'", f"keys {sorted(self.input_features)}",
+                "use a dataset with a low-dimensional state feature (image-only input is not supported yet)",
+            )
+        for key in self.state_keys + [ACTION]:
+            feature = self.input_features.get(key) or self.output_features[key]
+            if len(feature.shape) != 1:
+                raise LatentFBError(key, "a 1-D feature shape (D,)", f"shape {tuple(feature.shape)}",
+                                    "flatten the feature when creating the dataset")
+        if self.output_features[ACTION].type is not FeatureType.ACTION:
+            raise LatentFBError(ACTION, "FeatureType.ACTION", str(self.output_features[ACTION].type),
+                                "declare the action feature as an action")
+
+    def get_optimizer_preset(self) -> AdamConfig:
+        return AdamConfig(lr=self.optimizer_lr, weight_decay=self.optimizer_weight_decay)
+
+    def get_scheduler_preset(self) -> None:
+        return None
+
+    @property
+    def observation_delta_indices(self) -> None:
+        return None
+
+    @property
+    def action_delta_indices(self) -> None:
+        return None
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None
