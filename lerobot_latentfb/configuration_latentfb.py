@@ -30,7 +30,6 @@ class LatentFBConfig(PreTrainedConfig):
 
     # Input / output structure.
     n_obs_steps: int = 1  # observation history length; only the current frame is supported (paper FetchPush)
-    n_action_steps: int = 1  # actions executed per model call; 1 = one action per step, as in the paper
 
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {
@@ -75,7 +74,6 @@ class LatentFBConfig(PreTrainedConfig):
             "policy.n_skills": (self.n_skills, 1),
             "policy.latent_dim": (self.latent_dim, 1),
             "policy.n_latent_samples": (self.n_latent_samples, 1),
-            "policy.n_action_steps": (self.n_action_steps, 1),
         }
         for key, (value, low) in checks.items():
             if not isinstance(value, int) or value < low:

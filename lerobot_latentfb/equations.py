@@ -1,0 +1,95 @@
+"""The paper's equations, one small pure function each (tensors in, tensors out, log space).
+
+Symbols: C skills, S latent dim, A action dim, D observation dim; leading dims (N samples, B batch)
+broadcast. Standard deviations are always softplus(raw) + floor.
+"""
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+LOG_2PI = math.log(2 * math.pi)
+
+
+def positive_std(raw: Tensor, floor: float) -> Tensor:
+    """σ = softplus(raw) + floor (used for σ(o), σ_z, Σ_dec, σ_u)."""
+    return F.softplus(raw) + floor
+
+
+def diag_gaussian_log_prob(x: Tensor, mean: Tensor, std: Tensor) -> Tensor:
+    """log N(x | mean, diag(std²)), summed over the last dim (p(o|z), p(u|δ,z) of §III-B.3)."""
+    return (-0.5 * ((x - mean) / std) ** 2 - std.log() - 0.5 * LOG_2PI).sum(-1)
+
+
+def feedback_law(z: Tensor, goals: Tensor, gains: Tensor) -> Tensor:
+    """Eq. 2 per skill: u_c = K_c (g_c − z).
+
+    z (..., S), goals G (C, S), gains K (C, A, S) → (..., C, A).
+    """
+    error = goals - z.unsqueeze(-2)  # (..., C, S)
+    return torch.einsum("cas,...cs->...ca", gains, error)
+
+
+def linear_to_feedback_law(weight: Tensor, bias: Tensor) -> tuple[Tensor, Tensor]:
+    """Eq. 2: read a linear layer u = W z + b as u = K (g − z) with K = −W, g = −W⁺ b.
+
+    weight (..., A, S), bias (..., A) → gain K (..., A, S), goal g (..., S). Exact when W has full row
+    rank (A ≤ S), because then W W⁺ = I and K(g − z) = W W⁺ b + W z = W z + b.
+    """
+    goal = -(torch.linalg.pinv(weight) @ bias.unsqueeze(-1)).squeeze(-1)
+    return -weight, goal
+
+
+def skill_log_posterior(skill_log_prior: Tensor, action_log_lik: Tensor) -> Tensor:
+    """The analytic posterior of §III-B.3 ("Variational Inference"), by Bayes' rule in log space:
+
+    log q(δ=c|z,u) = log p(u|δ=c,z) + log p(δ=c|z) − log Σ_c' p(u|δ=c',z) p(δ=c'|z).
+    Both inputs (..., C) → (..., C).
+    """
+    joint = action_log_lik + skill_log_prior
+    return joint - torch.logsumexp(joint, dim=-1, keepdim=True)
+
+
+def kl_diag_gaussians(mean_q: Tensor, std_q: Tensor, mean_p: Tensor, std_p: Tensor) -> Tensor:
+    """KL(N(mean_q, std_q²) ‖ N(mean_p, std_p²)) for diagonal Gaussians, summed over the last dim.
+
+    The KL(q(z|o) ‖ p(z)) term of eq. 14.
+    """
+    var_ratio = (std_q / std_p) ** 2
+    return 0.5 * (var_ratio + ((mean_q - mean_p) / std_p) ** 2 - 1 - var_ratio.log()).sum(-1)
+
+
+def kl_categorical(log_q: Tensor, log_p: Tensor) -> Tensor:
+    """KL(q ‖ p) = Σ_c q_c (log q_c − log p_c) for log-probabilities (..., C) → (...).
+
+    The KL(q(δ|z,u) ‖ p(δ|z)) term of eq. 14 (not detached: both sides get gradients).
+    """
+    return (log_q.exp() * (log_q - log_p)).sum(-1)
+
+
+def elbo_terms(
+    obs_log_lik: Tensor, action_log_lik: Tensor, skill_log_prior: Tensor, kl_z: Tensor
+) -> dict[str, Tensor]:
+    """The four terms of the ELBO, eq. 14, per datapoint, with exact sums over δ.
+
+    obs_log_lik log p(o|z) (N, B), action_log_lik log p(u|δ=c,z) (N, B, C) and skill_log_prior
+    log p(δ=c|z) (N, B, C) are evaluated at N reparameterised samples z ~ q(z|o), over which the
+    expectations E_q(z) are averaged; kl_z = KL(q(z|o) ‖ p(z)) (B,) is analytic.
+    Returns (B,) tensors: recon, action (E[Σ_c q(δ=c|z,u) log p(u|δ=c,z)]), kl_z, kl_delta.
+    ELBO = recon + action − kl_z − kl_delta.
+    """
+    log_post = skill_log_posterior(skill_log_prior, action_log_lik)
+    action = (log_post.exp() * action_log_lik).sum(-1)
+    kl_delta = kl_categorical(log_post, skill_log_prior)
+    return {"recon": obs_log_lik.mean(0), "action": action.mean(0), "kl_z": kl_z, "kl_delta": kl_delta.mean(0)}
+
+
+def mixture_log_likelihood(log_weights: Tensor, component_log_lik: Tensor) -> Tensor:
+    """Eq. 1 (MDN): log p(u|z) = log Σ_i π_i(z) N(u | μ_i(z), Σ_i(z)); inputs (..., C) → (...).
+
+    With the exact posterior q(δ|z,u) of §III-B.3, the switching part of eq. 14 equals this value:
+    E_q[log p(u|δ,z)] − KL(q(δ|z,u) ‖ p(δ|z)) = log p(u|z) (tested in tests/test_equations.py).
+    """
+    return torch.logsumexp(log_weights + component_log_lik, dim=-1)

@@ -1,0 +1,180 @@
+"""Action heads on the backbone features h: the skill heads (latentfb, mdn_fb, mdn) and BC.
+
+The three skill heads share one class because they differ in exactly the two ablation switches:
+  - FB: component means are feedback laws K_c(g_c − z) (`mdn_fb`, `latentfb`) or free μ_c(z) (`mdn`);
+  - SW: the probabilistic switching model of §III-B.3 — stochastic z ~ q(z|o), prior p(z), decoder
+    p(o|z), trained on −ELBO (eq. 14) (`latentfb`) — or a deterministic z = μ(o) trained on the MDN
+    likelihood, eq. 1 (`mdn_fb`, `mdn`).
+"""
+
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, distributions as D, nn
+
+from lerobot_latentfb import equations as eq
+from lerobot_latentfb.backbones import mlp
+from lerobot_latentfb.configuration_latentfb import LatentFBConfig
+
+SOFTPLUS_INV_ONE = math.log(math.e - 1)  # raw value whose softplus is 1: unit prior std at init
+
+
+@dataclass
+class SkillInference:
+    """What the policy thinks is going on for a batch of observations (and optionally actions)."""
+
+    z: Tensor  # (B, S) latent state used (encoder mean unless sampling was asked for)
+    skill_prior: Tensor  # (B, C) p(δ|z), the switcher
+    skill_posterior: Tensor | None  # (B, C) q(δ|z,u), None when no actions were given
+    skill: Tensor  # (B,) argmax of the posterior when actions are given, else of the prior
+
+
+class SkillHead(nn.Module):
+    """p(u|z) = Σ_c p(δ=c|z) N(u | mean_c(z), σ_u(z, c)) on a latent z encoded from h."""
+
+    def __init__(self, config: LatentFBConfig, feature_dim: int, obs_dim: int):
+        super().__init__()
+        c, s, a = config.n_skills, config.latent_dim, config.action_dim
+        self.n_skills, self.latent_dim, self.action_dim = c, s, a
+        self.variational = config.head == "latentfb"
+        self.feedback = config.head in ("latentfb", "mdn_fb")
+        self.tanh_means = config.mdn_tanh_means and not self.feedback
+        self.floor = config.std_floor
+        self.n_samples = config.n_latent_samples
+        self.weights = {
+            "recon": config.recon_weight,
+            "action": config.action_weight,
+            "kl_z": config.kl_z_weight,
+            "kl_delta": config.kl_delta_weight,
+        }
+
+        # q(z|o): mean and (variational only) raw std from the trunk features.
+        self.encoder = nn.Linear(feature_dim, 2 * s if self.variational else s)
+        self.switcher = nn.Linear(s, c)  # f_switcher: one linear layer on z (paper's FetchPush setup)
+        self.action_std = nn.Linear(s, c * a)  # σ_u(z, c)
+        if self.feedback:
+            self.goals = nn.Parameter(torch.randn(c, s))  # G ∈ R^{C×S}, on the prior's scale
+            self.gains = nn.Parameter(torch.randn(c, a, s) / math.sqrt(s))  # K ∈ R^{C×A×S}
+        else:
+            self.means = nn.Linear(s, c * a)  # eq. 1: free means μ_c(z)
+        if self.variational:
+            self.prior_mean = nn.Parameter(torch.zeros(s))  # μ_z
+            self.prior_raw_std = nn.Parameter(torch.full((s,), SOFTPLUS_INV_ONE))  # σ_z = softplus + floor
+            self.decoder = mlp(s, tuple(reversed(config.hidden_dims)), obs_dim)  # f_dec
+            self.decoder_raw_std = nn.Parameter(torch.zeros(obs_dim))  # Σ_dec, constant diagonal
+
+    # --- the model's distributions -------------------------------------------------------------------
+    def encode(self, h: Tensor) -> tuple[Tensor, Tensor | None]:
+        """q(z|o) = N(mean, std²); std is None for the deterministic (non-SW) heads."""
+        out = self.encoder(h)
+        if not self.variational:
+            return out, None
+        mean, raw_std = out.chunk(2, dim=-1)
+        return mean, eq.positive_std(raw_std, self.floor)
+
+    def components(self, z: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Log skill prior log p(δ|z) (..., C), component means and stds (..., C, A)."""
+        log_prior = F.log_softmax(self.switcher(z), dim=-1)
+        shape = (*z.shape[:-1], self.n_skills, self.action_dim)
+        if self.feedback:
+            means = eq.feedback_law(z, self.goals, self.gains)
+        else:
+            means = self.means(z).view(shape)
+            if self.tanh_means:
+                means = torch.tanh(means)
+        stds = eq.positive_std(self.action_std(z).view(shape), self.floor)
+        return log_prior, means, stds
+
+    def action_distribution(self, z: Tensor) -> D.MixtureSameFamily:
+        """p(u|z) as a torch distribution (for users; the losses use the pure functions)."""
+        log_prior, means, stds = self.components(z)
+        return D.MixtureSameFamily(
+            D.Categorical(logits=log_prior), D.Independent(D.Normal(means, stds), 1)
+        )
+
+    def goals_and_gains(self) -> tuple[Tensor, Tensor]:
+        """Each skill's latent goal g_c (C, S) and gain K_c (C, A, S).
+
+        For `mdn`, read off the linear mean layer with eq. 2 (exact only without tanh and for A ≤ S).
+        """
+        if self.feedback:
+            return self.goals, self.gains
+        weight = self.means.weight.view(self.n_skills, self.action_dim, self.latent_dim)
+        bias = self.means.bias.view(self.n_skills, self.action_dim)
+        gains, goals = eq.linear_to_feedback_law(weight, bias)
+        return goals, gains
+
+    # --- training -----------------------------------------------------------------------------------
+    def loss(self, h: Tensor, obs: Tensor, action: Tensor) -> tuple[Tensor, dict[str, Tensor]]:
+        """Per-sample loss (B,) and per-sample terms: −ELBO (eq. 14) for SW, else −eq. 1."""
+        mean, std = self.encode(h)
+        if not self.variational:
+            log_prior, means, stds = self.components(mean)
+            comp_ll = eq.diag_gaussian_log_prob(action.unsqueeze(-2), means, stds)
+            log_lik = eq.mixture_log_likelihood(log_prior, comp_ll)
+            return -log_lik, {"action_log_lik": log_lik}
+
+        z = mean + std * torch.randn((self.n_samples, *mean.shape), device=mean.device)  # (N, B, S)
+        obs_ll = eq.diag_gaussian_log_prob(
+            obs, self.decoder(z), eq.positive_std(self.decoder_raw_std, self.floor)
+        )
+        log_prior, means, stds = self.components(z)
+        comp_ll = eq.diag_gaussian_log_prob(action.unsqueeze(-2), means, stds)  # (N, B, C)
+        prior_std = eq.positive_std(self.prior_raw_std, self.floor)
+        kl_z = eq.kl_diag_gaussians(mean, std, self.prior_mean, prior_std)
+        terms = eq.elbo_terms(obs_ll, comp_ll, log_prior, kl_z)
+        w = self.weights
+        elbo = w["recon"] * terms["recon"] + w["action"] * terms["action"]
+        elbo = elbo - w["kl_z"] * terms["kl_z"] - w["kl_delta"] * terms["kl_delta"]
+        terms["elbo"] = elbo
+        terms["action_log_lik"] = eq.mixture_log_likelihood(log_prior, comp_ll).mean(0)
+        return -elbo, terms
+
+    # --- execution (Algorithm 1) --------------------------------------------------------------------
+    def latent(self, h: Tensor, sample: bool) -> Tensor:
+        mean, std = self.encode(h)
+        return mean + std * torch.randn_like(mean) if sample and std is not None else mean
+
+    def act(
+        self, h: Tensor, sample_latent: bool, skill_selection: str, sample_action: bool
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """Algorithm 1: z from the encoder, c from the switcher, u = mean_c(z). Returns u, z, c."""
+        z = self.latent(h, sample_latent)
+        log_prior, means, stds = self.components(z)
+        if skill_selection == "sample":
+            skill = D.Categorical(logits=log_prior).sample()
+        else:
+            skill = log_prior.argmax(-1)
+        index = skill[:, None, None].expand(-1, 1, self.action_dim)
+        action = means.gather(1, index).squeeze(1)
+        if sample_action:
+            action = action + stds.gather(1, index).squeeze(1) * torch.randn_like(action)
+        return action, z, skill
+
+    def infer(self, h: Tensor, action: Tensor | None, sample_latent: bool) -> SkillInference:
+        z = self.latent(h, sample_latent)
+        log_prior, means, stds = self.components(z)
+        posterior = None
+        skill = log_prior.argmax(-1)
+        if action is not None:
+            comp_ll = eq.diag_gaussian_log_prob(action.unsqueeze(-2), means, stds)
+            posterior = eq.skill_log_posterior(log_prior, comp_ll).exp()
+            skill = posterior.argmax(-1)
+        return SkillInference(z=z, skill_prior=log_prior.exp(), skill_posterior=posterior, skill=skill)
+
+
+class BCHead(nn.Module):
+    """Behaviour cloning: one linear layer from the trunk features to the action, MSE loss."""
+
+    def __init__(self, config: LatentFBConfig, feature_dim: int):
+        super().__init__()
+        self.out = nn.Linear(feature_dim, config.action_dim)
+
+    def loss(self, h: Tensor, obs: Tensor, action: Tensor) -> tuple[Tensor, dict[str, Tensor]]:
+        mse = ((self.out(h) - action) ** 2).mean(-1)
+        return mse, {"mse": mse}
+
+    def act(self, h: Tensor, *_: object) -> tuple[Tensor, None, None]:
+        return self.out(h), None, None

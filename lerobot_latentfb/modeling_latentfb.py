@@ -1,0 +1,143 @@
+"""LatentFBPolicy: a thin LeRobot policy over the core `LatentFB` module (backbone + head)."""
+
+from collections import deque
+
+import torch
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION
+from safetensors import safe_open
+from torch import Tensor, nn
+
+from lerobot_latentfb.backbones import StateBackbone
+from lerobot_latentfb.configuration_latentfb import LatentFBConfig
+from lerobot_latentfb.errors import LatentFBError
+from lerobot_latentfb.heads import BCHead, SkillHead, SkillInference
+
+
+class LatentFB(nn.Module):
+    """Observation backbone + action head; the heads are in heads.py."""
+
+    def __init__(self, config: LatentFBConfig):
+        super().__init__()
+        self.backbone = StateBackbone(config.state_keys, config.obs_dim, config.hidden_dims)
+        feature_dim = self.backbone.feature_dim
+        self.head = (
+            SkillHead(config, feature_dim, config.obs_dim) if config.has_skills else BCHead(config, feature_dim)
+        )
+
+    def features(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+        obs = self.backbone.observation_vector(batch)
+        return obs, self.backbone(obs)
+
+
+class LatentFBPolicy(PreTrainedPolicy):
+    """Switching latent feedback controller policy (and its MDN / MDN+FB / BC baselines).
+
+    Batches are LeRobot batches after the policy preprocessor: normalised `observation.state` /
+    `observation.environment_state` (B, D) and, for training, `action` (B, A).
+    """
+
+    config_class = LatentFBConfig
+    name = "latentfb"
+
+    def __init__(self, config: LatentFBConfig, **kwargs):
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        self.model = LatentFB(config)
+        self.reset()
+
+    def get_optim_params(self) -> dict:
+        return self.parameters()
+
+    def reset(self) -> None:
+        """Called at every rollout start."""
+        self.last_skill: Tensor | None = None  # (B,) skill executed by the last select_action
+        self.last_latent: Tensor | None = None  # (B, S) latent z of the last select_action
+        self._action_queue: deque[Tensor] = deque(maxlen=1)
+
+    # --- input checks -------------------------------------------------------------------------------
+    def _check_batch(self, batch: dict[str, Tensor], need_action: bool, check_finite: bool) -> None:
+        expected = {k: self.config.input_features[k].shape[0] for k in self.config.state_keys}
+        if need_action:
+            expected[ACTION] = self.config.action_dim
+        for key, dim in expected.items():
+            if key not in batch:
+                raise LatentFBError(
+                    key, "this key in the batch", f"keys {sorted(k for k in batch if isinstance(k, str))}",
+                    "feed the policy the features it was trained with (see config.input_features)",
+                )
+            value = batch[key]
+            if not isinstance(value, Tensor) or value.ndim != 2 or value.shape[-1] != dim:
+                found = f"shape {tuple(value.shape)}" if isinstance(value, Tensor) else type(value).__name__
+                raise LatentFBError(
+                    key, f"a tensor of shape (B, {dim})", found,
+                    "pass batched, flattened features of the dimension the policy was built for",
+                )
+            if check_finite and not torch.isfinite(value).all():
+                raise LatentFBError(
+                    key, "finite values", f"{(~torch.isfinite(value)).sum().item()} NaN/inf entries",
+                    "check the sensor / env observation before calling select_action",
+                )
+
+    # --- training -----------------------------------------------------------------------------------
+    def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
+        """Loss = −ELBO (latentfb), −log p(u|z) (mdn_fb, mdn) or MSE (bc); per-term means in the dict."""
+        self._check_batch(batch, need_action=True, check_finite=False)
+        obs, h = self.model.features(batch)
+        per_sample, terms = self.model.head.loss(h, obs, batch[ACTION])
+        info = {name: value.mean().item() for name, value in terms.items()}
+        if reduction == "none":
+            return per_sample, info
+        return per_sample.mean(), info
+
+    # --- execution ----------------------------------------------------------------------------------
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor]) -> Tensor:
+        """(B, 1, A): one action per step, as in the paper."""
+        self.eval()
+        self._check_batch(batch, need_action=False, check_finite=True)
+        _, h = self.model.features(batch)
+        cfg = self.config
+        action, z, skill = self.model.head.act(h, cfg.sample_latent, cfg.skill_selection, cfg.sample_action)
+        self.last_latent, self.last_skill = z, skill
+        return action.unsqueeze(1)
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor]) -> Tensor:
+        """Algorithm 1 for a batch of observations: (B, A). Sets `last_skill` and `last_latent`."""
+        return self.predict_action_chunk(batch)[:, 0]
+
+    @torch.no_grad()
+    def infer_skills(self, batch: dict[str, Tensor], use_actions: bool = True) -> SkillInference:
+        """Latent z, skill prior p(δ|z), posterior q(δ|z,u) (when `use_actions` and the batch has
+        `action`) and the chosen skill, for a preprocessed batch of observations. Not for `bc`."""
+        if not self.config.has_skills:
+            raise LatentFBError(
+                "policy.head", "a head with skills (latentfb, mdn_fb, mdn)", repr(self.config.head),
+                "train a skill head to inspect skills",
+            )
+        use_actions = use_actions and ACTION in batch
+        self._check_batch(batch, need_action=use_actions, check_finite=True)
+        _, h = self.model.features(batch)
+        action = batch[ACTION] if use_actions else None
+        return self.model.head.infer(h, action, self.config.sample_latent)
+
+    # --- checkpoints --------------------------------------------------------------------------------
+    @classmethod
+    def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
+        """LeRobot loads with strict=False and only logs mismatches; a mismatch here is an error."""
+        expected = {k: tuple(v.shape) for k, v in model.state_dict().items()}
+        with safe_open(model_file, framework="pt") as f:
+            found = {k: tuple(f.get_slice(k).get_shape()) for k in f.keys()}  # noqa: SIM118
+        if found != expected:
+            missing = sorted(set(expected) - set(found))
+            unexpected = sorted(set(found) - set(expected))
+            shapes = [f"{k}: {found[k]} vs {expected[k]}" for k in expected if k in found and found[k] != expected[k]]
+            raise LatentFBError(
+                model_file, "parameters matching the policy config",
+                f"missing {missing[:5]}, unexpected {unexpected[:5]}, shape mismatches {shapes[:5]}",
+                "load the checkpoint with its own config.json (do not override head / n_skills / latent_dim / "
+                "hidden_dims), or retrain",
+            )
+        return super()._load_as_safetensor(model, model_file, map_location, strict=True)

@@ -1,0 +1,49 @@
+"""Pre/post-processors: LeRobot's default chain (normalise in, unnormalise out), with stats checked.
+
+LeRobot leaves a feature without stats unnormalised and says nothing (LeRobot #3674: a silent 0%
+success); here that is an error at construction time.
+"""
+
+from typing import Any
+
+import torch
+from lerobot.configs import NormalizationMode
+from lerobot.processor import PolicyAction, PolicyProcessorPipeline, make_default_pre_post_processors
+
+from lerobot_latentfb.configuration_latentfb import LatentFBConfig
+from lerobot_latentfb.errors import LatentFBError
+
+REQUIRED_STATS = {
+    NormalizationMode.MEAN_STD: ("mean", "std"),
+    NormalizationMode.MIN_MAX: ("min", "max"),
+    NormalizationMode.QUANTILES: ("q01", "q99"),
+    NormalizationMode.QUANTILE10: ("q10", "q90"),
+}
+
+
+def check_stats(config: LatentFBConfig, dataset_stats: dict[str, dict[str, Any]] | None) -> None:
+    """Every normalised input and output feature needs its statistics."""
+    features = {**config.input_features, **config.output_features}
+    for key, feature in features.items():
+        mode = config.normalization_mapping.get(feature.type.name, NormalizationMode.IDENTITY)
+        needed = REQUIRED_STATS.get(mode, ())
+        have = (dataset_stats or {}).get(key, {})
+        missing = [s for s in needed if s not in have]
+        if missing:
+            raise LatentFBError(
+                f"dataset_stats['{key}']", f"{list(needed)} for {mode.value} normalisation",
+                f"keys {sorted(have)}" if have else "no stats for this key",
+                "build the processors from the dataset's meta.stats (lerobot-train does this), or set "
+                f"policy.normalization_mapping['{feature.type.name}']=IDENTITY",
+            )
+
+
+def make_latentfb_pre_post_processors(
+    config: LatentFBConfig, dataset_stats: dict[str, dict[str, torch.Tensor]] | None = None
+) -> tuple[
+    PolicyProcessorPipeline[dict[str, Any], dict[str, Any]],
+    PolicyProcessorPipeline[PolicyAction, PolicyAction],
+]:
+    """rename → batch → device → normalise; unnormalise → cpu (LeRobot's default chain)."""
+    check_stats(config, dataset_stats)
+    return make_default_pre_post_processors(config, dataset_stats, normalizer_device=config.device)
