@@ -69,7 +69,9 @@ class LatentFBConfig(PreTrainedConfig):
     def __post_init__(self):
         super().__post_init__()
         if self.head not in HEADS:
-            raise LatentFBError("policy.head", f"one of {HEADS}", repr(self.head), "pass --policy.head=latentfb")
+            raise LatentFBError(
+                "policy.head", f"one of {HEADS}", repr(self.head), "pass --policy.head=latentfb"
+            )
         checks = {
             "policy.n_skills": (self.n_skills, 1),
             "policy.latent_dim": (self.latent_dim, 1),
@@ -80,16 +82,23 @@ class LatentFBConfig(PreTrainedConfig):
                 raise LatentFBError(key, f"an integer ≥ {low}", repr(value), f"pass --{key}=<int ≥ {low}>")
         if not self.std_floor > 0:
             raise LatentFBError(
-                "policy.std_floor", "a positive float", repr(self.std_floor), "pass e.g. --policy.std_floor=1e-4"
+                "policy.std_floor",
+                "a positive float",
+                repr(self.std_floor),
+                "pass e.g. --policy.std_floor=1e-4",
             )
         if not self.hidden_dims or any(h < 1 for h in self.hidden_dims):
             raise LatentFBError(
-                "policy.hidden_dims", "a non-empty list of positive ints", repr(self.hidden_dims),
+                "policy.hidden_dims",
+                "a non-empty list of positive ints",
+                repr(self.hidden_dims),
                 "pass e.g. --policy.hidden_dims='[256,256]'",
             )
         if self.skill_selection not in SKILL_SELECTIONS:
             raise LatentFBError(
-                "policy.skill_selection", f"one of {SKILL_SELECTIONS}", repr(self.skill_selection),
+                "policy.skill_selection",
+                f"one of {SKILL_SELECTIONS}",
+                repr(self.skill_selection),
                 "pass --policy.skill_selection=argmax",
             )
         for key in ("recon_weight", "action_weight", "kl_z_weight", "kl_delta_weight"):
@@ -97,7 +106,9 @@ class LatentFBConfig(PreTrainedConfig):
                 raise LatentFBError(f"policy.{key}", "a weight ≥ 0", repr(getattr(self, key)), "use 1.0")
         if self.n_obs_steps != 1:
             raise LatentFBError(
-                "policy.n_obs_steps", "1 (history encoders are not implemented yet)", repr(self.n_obs_steps),
+                "policy.n_obs_steps",
+                "1 (history encoders are not implemented yet)",
+                repr(self.n_obs_steps),
                 "pass --policy.n_obs_steps=1",
             )
 
@@ -122,22 +133,34 @@ class LatentFBConfig(PreTrainedConfig):
         """Called by the policy's __init__ (LeRobot never calls it)."""
         if ACTION not in self.output_features:
             raise LatentFBError(
-                "output_features", f"an '{ACTION}' feature", f"keys {sorted(self.output_features)}",
+                "output_features",
+                f"an '{ACTION}' feature",
+                f"keys {sorted(self.output_features)}",
                 "use a dataset with an 'action' feature (or set policy.output_features)",
             )
         if not self.state_keys:
             raise LatentFBError(
-                "input_features", f"'{OBS_STATE}' and/or '{OBS_ENV_STATE}'", f"keys {sorted(self.input_features)}",
+                "input_features",
+                f"'{OBS_STATE}' and/or '{OBS_ENV_STATE}'",
+                f"keys {sorted(self.input_features)}",
                 "use a dataset with a low-dimensional state feature (image-only input is not supported yet)",
             )
         for key in self.state_keys + [ACTION]:
             feature = self.input_features.get(key) or self.output_features[key]
             if len(feature.shape) != 1:
-                raise LatentFBError(key, "a 1-D feature shape (D,)", f"shape {tuple(feature.shape)}",
-                                    "flatten the feature when creating the dataset")
+                raise LatentFBError(
+                    key,
+                    "a 1-D feature shape (D,)",
+                    f"shape {tuple(feature.shape)}",
+                    "flatten the feature when creating the dataset",
+                )
         if self.output_features[ACTION].type is not FeatureType.ACTION:
-            raise LatentFBError(ACTION, "FeatureType.ACTION", str(self.output_features[ACTION].type),
-                                "declare the action feature as an action")
+            raise LatentFBError(
+                ACTION,
+                "FeatureType.ACTION",
+                str(self.output_features[ACTION].type),
+                "declare the action feature as an action",
+            )
 
     def get_optimizer_preset(self) -> AdamConfig:
         return AdamConfig(lr=self.optimizer_lr, weight_decay=self.optimizer_weight_decay)

@@ -83,7 +83,12 @@ def elbo_terms(
     log_post = skill_log_posterior(skill_log_prior, action_log_lik)
     action = (log_post.exp() * action_log_lik).sum(-1)
     kl_delta = kl_categorical(log_post, skill_log_prior)
-    return {"recon": obs_log_lik.mean(0), "action": action.mean(0), "kl_z": kl_z, "kl_delta": kl_delta.mean(0)}
+    return {
+        "recon": obs_log_lik.mean(0),
+        "action": action.mean(0),
+        "kl_z": kl_z,
+        "kl_delta": kl_delta.mean(0),
+    }
 
 
 def mixture_log_likelihood(log_weights: Tensor, component_log_lik: Tensor) -> Tensor:

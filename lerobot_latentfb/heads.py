@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
-from torch import Tensor, distributions as D, nn
+from torch import Tensor, nn
+from torch import distributions as D
 
 from lerobot_latentfb import equations as eq
 from lerobot_latentfb.backbones import mlp
@@ -90,9 +91,7 @@ class SkillHead(nn.Module):
     def action_distribution(self, z: Tensor) -> D.MixtureSameFamily:
         """p(u|z) as a torch distribution (for users; the losses use the pure functions)."""
         log_prior, means, stds = self.components(z)
-        return D.MixtureSameFamily(
-            D.Categorical(logits=log_prior), D.Independent(D.Normal(means, stds), 1)
-        )
+        return D.MixtureSameFamily(D.Categorical(logits=log_prior), D.Independent(D.Normal(means, stds), 1))
 
     def goals_and_gains(self) -> tuple[Tensor, Tensor]:
         """Each skill's latent goal g_c (C, S) and gain K_c (C, A, S).

@@ -22,7 +22,9 @@ class LatentFB(nn.Module):
         self.backbone = StateBackbone(config.state_keys, config.obs_dim, config.hidden_dims)
         feature_dim = self.backbone.feature_dim
         self.head = (
-            SkillHead(config, feature_dim, config.obs_dim) if config.has_skills else BCHead(config, feature_dim)
+            SkillHead(config, feature_dim, config.obs_dim)
+            if config.has_skills
+            else BCHead(config, feature_dim)
         )
 
     def features(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
@@ -64,19 +66,25 @@ class LatentFBPolicy(PreTrainedPolicy):
         for key, dim in expected.items():
             if key not in batch:
                 raise LatentFBError(
-                    key, "this key in the batch", f"keys {sorted(k for k in batch if isinstance(k, str))}",
+                    key,
+                    "this key in the batch",
+                    f"keys {sorted(k for k in batch if isinstance(k, str))}",
                     "feed the policy the features it was trained with (see config.input_features)",
                 )
             value = batch[key]
             if not isinstance(value, Tensor) or value.ndim != 2 or value.shape[-1] != dim:
                 found = f"shape {tuple(value.shape)}" if isinstance(value, Tensor) else type(value).__name__
                 raise LatentFBError(
-                    key, f"a tensor of shape (B, {dim})", found,
+                    key,
+                    f"a tensor of shape (B, {dim})",
+                    found,
                     "pass batched, flattened features of the dimension the policy was built for",
                 )
             if check_finite and not torch.isfinite(value).all():
                 raise LatentFBError(
-                    key, "finite values", f"{(~torch.isfinite(value)).sum().item()} NaN/inf entries",
+                    key,
+                    "finite values",
+                    f"{(~torch.isfinite(value)).sum().item()} NaN/inf entries",
                     "check the sensor / env observation before calling select_action",
                 )
 
@@ -114,7 +122,9 @@ class LatentFBPolicy(PreTrainedPolicy):
         `action`) and the chosen skill, for a preprocessed batch of observations. Not for `bc`."""
         if not self.config.has_skills:
             raise LatentFBError(
-                "policy.head", "a head with skills (latentfb, mdn_fb, mdn)", repr(self.config.head),
+                "policy.head",
+                "a head with skills (latentfb, mdn_fb, mdn)",
+                repr(self.config.head),
                 "train a skill head to inspect skills",
             )
         use_actions = use_actions and ACTION in batch
@@ -133,11 +143,16 @@ class LatentFBPolicy(PreTrainedPolicy):
         if found != expected:
             missing = sorted(set(expected) - set(found))
             unexpected = sorted(set(found) - set(expected))
-            shapes = [f"{k}: {found[k]} vs {expected[k]}" for k in expected if k in found and found[k] != expected[k]]
+            shapes = [
+                f"{k}: {found[k]} vs {expected[k]}"
+                for k in expected
+                if k in found and found[k] != expected[k]
+            ]
             raise LatentFBError(
-                model_file, "parameters matching the policy config",
+                model_file,
+                "parameters matching the policy config",
                 f"missing {missing[:5]}, unexpected {unexpected[:5]}, shape mismatches {shapes[:5]}",
-                "load the checkpoint with its own config.json (do not override head / n_skills / latent_dim / "
-                "hidden_dims), or retrain",
+                "load the checkpoint with its own config.json (do not override head, n_skills, "
+                "latent_dim or hidden_dims), or retrain",
             )
         return super()._load_as_safetensor(model, model_file, map_location, strict=True)

@@ -31,7 +31,8 @@ def check_stats(config: LatentFBConfig, dataset_stats: dict[str, dict[str, Any]]
         missing = [s for s in needed if s not in have]
         if missing:
             raise LatentFBError(
-                f"dataset_stats['{key}']", f"{list(needed)} for {mode.value} normalisation",
+                f"dataset_stats['{key}']",
+                f"{list(needed)} for {mode.value} normalisation",
                 f"keys {sorted(have)}" if have else "no stats for this key",
                 "build the processors from the dataset's meta.stats (lerobot-train does this), or set "
                 f"policy.normalization_mapping['{feature.type.name}']=IDENTITY",

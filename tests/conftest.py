@@ -1,0 +1,53 @@
+"""Shared fixtures: small policy configs and a tiny dataset of a known switching system."""
+
+import os
+
+import pytest
+import torch
+from lerobot.configs import FeatureType, PolicyFeature
+
+from lerobot_latentfb.configuration_latentfb import LatentFBConfig
+from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+HEADS = ["latentfb", "mdn_fb", "mdn", "bc"]
+STATE_DIM, ACTION_DIM = 28, 3  # FetchPush sizes
+
+
+def small_config(head: str = "latentfb", state_dim: int = STATE_DIM, **overrides) -> LatentFBConfig:
+    kwargs = dict(
+        head=head,
+        n_skills=5,
+        latent_dim=4,
+        hidden_dims=(32, 32),
+        n_latent_samples=3,
+        device="cpu",
+        input_features={"observation.state": PolicyFeature(FeatureType.STATE, (state_dim,))},
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (ACTION_DIM,))},
+    )
+    kwargs.update(overrides)
+    return LatentFBConfig(**kwargs)
+
+
+def small_policy(head: str = "latentfb", **overrides) -> LatentFBPolicy:
+    torch.manual_seed(0)
+    return LatentFBPolicy(small_config(head, **overrides))
+
+
+def random_batch(batch_size: int = 8, state_dim: int = STATE_DIM, with_action: bool = True) -> dict:
+    batch = {"observation.state": torch.randn(batch_size, state_dim)}
+    if with_action:
+        batch["action"] = torch.randn(batch_size, ACTION_DIM)
+    return batch
+
+
+@pytest.fixture(scope="session")
+def switching_dataset(tmp_path_factory):
+    """20 episodes of the known 2-D switching system as a real local LeRobotDataset."""
+    from lerobot_latentfb.datasets import switching_system, writer
+
+    root = tmp_path_factory.mktemp("data") / "switching"
+    writer.write_episodes(root, "local/switching", 10, switching_system.episodes(20, seed=0))
+    return root

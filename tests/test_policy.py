@@ -1,0 +1,161 @@
+"""The policy's behaviour: losses, gradients, execution (Algorithm 1), skills, checkpoints."""
+
+import pytest
+import torch
+from conftest import HEADS, random_batch, small_config, small_policy
+
+from lerobot_latentfb import equations as eq
+from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
+
+
+@pytest.mark.parametrize("head", HEADS)
+def test_forward_returns_scalar_loss_and_per_sample_losses(head):
+    policy = small_policy(head)
+    batch = random_batch(8)
+    torch.manual_seed(1)  # same z samples in both calls
+    loss, info = policy.forward(batch)
+    assert loss.ndim == 0 and torch.isfinite(loss)
+    assert all(isinstance(v, float) for v in info.values())
+    torch.manual_seed(1)
+    per_sample, _ = policy.forward(batch, reduction="none")
+    assert per_sample.shape == (8,)
+    torch.testing.assert_close(per_sample.mean(), loss)
+
+
+def test_latentfb_reports_each_elbo_term_and_loss_is_minus_elbo():
+    loss, info = small_policy("latentfb").forward(random_batch(16))
+    assert {"recon", "action", "kl_z", "kl_delta", "elbo"} <= set(info)
+    assert info["kl_z"] >= 0 and info["kl_delta"] >= 0
+    assert info["recon"] + info["action"] - info["kl_z"] - info["kl_delta"] == pytest.approx(
+        info["elbo"], rel=1e-5
+    )
+    assert loss.item() == pytest.approx(-info["elbo"], rel=1e-6)
+
+
+def test_term_weights_scale_the_loss():
+    torch.manual_seed(0)
+    batch = random_batch(16)
+    base = small_policy("latentfb")
+    no_recon = small_policy("latentfb", recon_weight=0.0)  # same seed → same parameters
+    torch.manual_seed(3)
+    _, info = base.forward(batch)
+    torch.manual_seed(3)
+    loss, _ = no_recon.forward(batch)
+    expected = -(info["action"] - info["kl_z"] - info["kl_delta"])
+    assert loss.item() == pytest.approx(expected, rel=1e-5)
+
+
+def test_gradients_reach_every_parameter_group():
+    policy = small_policy("latentfb")
+    loss, _ = policy.forward(random_batch(16))
+    loss.backward()
+    head = policy.model.head
+    groups = {
+        "encoder": head.encoder.weight,
+        "trunk": policy.model.backbone.trunk[0].weight,
+        "decoder": head.decoder[0].weight,
+        "decoder_std": head.decoder_raw_std,
+        "prior_mean": head.prior_mean,
+        "prior_std": head.prior_raw_std,
+        "switcher": head.switcher.weight,
+        "goals": head.goals,
+        "gains": head.gains,
+        "sigma_u": head.action_std.weight,
+    }
+    for name, param in groups.items():
+        assert param.grad is not None and param.grad.abs().sum() > 0, name
+    assert all(p.grad is not None for p in policy.parameters())
+
+
+def test_mdn_heads_have_no_variational_parts():
+    for head in ("mdn", "mdn_fb"):
+        names = {n for n, _ in small_policy(head).named_parameters()}
+        assert not any("decoder" in n or "prior" in n for n in names), head
+    assert any("gains" in n for n, _ in small_policy("mdn_fb").named_parameters())
+    assert not any("gains" in n for n, _ in small_policy("mdn").named_parameters())
+
+
+def test_mdn_loss_is_mixture_same_family_nll():
+    policy = small_policy("mdn", mdn_tanh_means=True)
+    batch = random_batch(8)
+    loss, _ = policy.forward(batch)
+    _, h = policy.model.features(batch)
+    z, _ = policy.model.head.encode(h)
+    gmm = policy.model.head.action_distribution(z)
+    torch.testing.assert_close(loss, -gmm.log_prob(batch["action"]).mean())
+    assert gmm.component_distribution.mean.abs().max() <= 1  # tanh-bounded means
+
+
+def test_select_action_is_algorithm_1():
+    """z = encoder mean, c = argmax switcher, u = K_c (g_c − z); last skill / latent are kept."""
+    policy = small_policy("latentfb")
+    batch = random_batch(6, with_action=False)
+    action = policy.select_action(batch)
+    assert action.shape == (6, 3)
+    head = policy.model.head
+    _, h = policy.model.features(batch)
+    z, _ = head.encode(h)
+    skill = head.switcher(z).argmax(-1)
+    expected = torch.stack([head.gains[c] @ (head.goals[c] - z[i]) for i, c in enumerate(skill.tolist())])
+    torch.testing.assert_close(action, expected)
+    torch.testing.assert_close(policy.last_latent, z)
+    assert torch.equal(policy.last_skill, skill)
+    policy.reset()
+    assert policy.last_skill is None and policy.last_latent is None
+
+
+def test_sampling_options_change_actions_only_when_asked():
+    batch = random_batch(4, with_action=False)
+    deterministic = small_policy("latentfb")
+    assert torch.equal(deterministic.select_action(batch), deterministic.select_action(batch))
+    sampled = small_policy("latentfb", sample_latent=True, skill_selection="sample", sample_action=True)
+    assert not torch.equal(sampled.select_action(batch), sampled.select_action(batch))
+
+
+def test_predict_action_chunk_is_one_step():
+    assert small_policy("mdn").predict_action_chunk(random_batch(2, with_action=False)).shape == (2, 1, 3)
+
+
+@pytest.mark.parametrize("head", ["latentfb", "mdn_fb", "mdn"])
+def test_infer_skills_posterior_is_bayes_rule(head):
+    policy = small_policy(head)
+    batch = random_batch(8)
+    out = policy.infer_skills(batch)
+    assert out.z.shape == (8, 4) and out.skill_prior.shape == (8, 5) and out.skill_posterior.shape == (8, 5)
+    torch.testing.assert_close(out.skill_prior.sum(-1), torch.ones(8))
+    log_prior, means, stds = policy.model.head.components(out.z)
+    lik = eq.diag_gaussian_log_prob(batch["action"].unsqueeze(-2), means, stds).exp()
+    by_hand = lik * log_prior.exp() / (lik * log_prior.exp()).sum(-1, keepdim=True)
+    torch.testing.assert_close(out.skill_posterior, by_hand)
+    assert torch.equal(out.skill, out.skill_posterior.argmax(-1))
+    prior_only = policy.infer_skills(batch, use_actions=False)
+    assert prior_only.skill_posterior is None and torch.equal(
+        prior_only.skill, prior_only.skill_prior.argmax(-1)
+    )
+
+
+def test_goals_and_gains_of_mdn_reproduce_its_means():
+    """The mdn head's linear mean layer, read with eq. 2, gives the same component means."""
+    head = small_policy("mdn").model.head
+    goals, gains = head.goals_and_gains()
+    z = torch.randn(7, 4)
+    _, means, _ = head.components(z)
+    torch.testing.assert_close(eq.feedback_law(z, goals, gains), means, atol=1e-4, rtol=1e-4)
+
+
+@pytest.mark.parametrize("head", HEADS)
+def test_save_and_load_round_trip_gives_identical_actions(head, tmp_path):
+    policy = small_policy(head)
+    policy.save_pretrained(tmp_path)
+    loaded = LatentFBPolicy.from_pretrained(tmp_path)
+    batch = random_batch(5, with_action=False)
+    assert torch.equal(policy.select_action(batch), loaded.select_action(batch))
+    assert loaded.config.head == head and loaded.config.push_to_hub is False
+
+
+def test_default_config_is_the_papers_fetchpush_setup():
+    cfg = small_config("latentfb", n_skills=20, latent_dim=16, hidden_dims=(256, 256), n_latent_samples=10)
+    default = type(cfg)()
+    assert (default.n_skills, default.latent_dim, default.n_latent_samples) == (20, 16, 10)
+    assert default.optimizer_lr == 1e-4 and default.get_optimizer_preset().lr == 1e-4
+    assert default.push_to_hub is False and default.head == "latentfb"
