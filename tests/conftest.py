@@ -16,7 +16,9 @@ HEADS = ["latentfb", "mdn_fb", "mdn", "bc"]
 STATE_DIM, ACTION_DIM = 28, 3  # FetchPush sizes
 
 
-def small_config(head: str = "latentfb", state_dim: int = STATE_DIM, **overrides) -> LatentFBConfig:
+def small_config(
+    head: str = "latentfb", state_dim: int = STATE_DIM, action_dim: int = ACTION_DIM, **overrides
+) -> LatentFBConfig:
     kwargs = dict(
         head=head,
         n_skills=5,
@@ -25,7 +27,7 @@ def small_config(head: str = "latentfb", state_dim: int = STATE_DIM, **overrides
         n_latent_samples=3,
         device="cpu",
         input_features={"observation.state": PolicyFeature(FeatureType.STATE, (state_dim,))},
-        output_features={"action": PolicyFeature(FeatureType.ACTION, (ACTION_DIM,))},
+        output_features={"action": PolicyFeature(FeatureType.ACTION, (action_dim,))},
     )
     kwargs.update(overrides)
     return LatentFBConfig(**kwargs)

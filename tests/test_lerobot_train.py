@@ -1,0 +1,56 @@
+"""Real `lerobot-train` subprocesses on a local LeRobotDataset; checkpoints load through LeRobot's factory."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+
+from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
+
+LEROBOT_TRAIN = str(Path(sys.executable).with_name("lerobot-train"))
+
+
+def lerobot_train(dataset_root: Path, output_dir: Path, *flags: str) -> subprocess.CompletedProcess:
+    cmd = [
+        LEROBOT_TRAIN, "--policy.type=latentfb", "--policy.device=cpu", "--dataset.repo_id=local/switching",
+        f"--dataset.root={dataset_root}", f"--output_dir={output_dir}", "--steps=4", "--batch_size=16",
+        "--save_freq=4", "--log_freq=2", "--num_workers=0", "--wandb.enable=false", *flags,
+    ]  # fmt: skip
+    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("head", ["latentfb", "mdn_fb", "mdn", "bc"])
+def test_lerobot_train_writes_a_checkpoint_that_loads_and_acts(head, switching_dataset, tmp_path):
+    result = lerobot_train(
+        switching_dataset, tmp_path / "run", f"--policy.head={head}", "--policy.n_skills=4"
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    ckpt = tmp_path / "run" / "checkpoints" / "last" / "pretrained_model"
+    assert (ckpt / "model.safetensors").is_file() and (ckpt / "policy_preprocessor.json").is_file()
+
+    # Load exactly as lerobot-eval does: config type → class via the factory, processors from the JSON.
+    config = PreTrainedConfig.from_pretrained(ckpt)
+    assert config.type == "latentfb" and config.head == head and config.n_skills == 4
+    policy_cls = get_policy_class(config.type)
+    assert policy_cls is LatentFBPolicy
+    policy = policy_cls.from_pretrained(ckpt)
+    pre, post = make_pre_post_processors(config, pretrained_path=str(ckpt))
+    observation = {"observation.state": torch.tensor([-0.5, -0.5])}
+    action = post(policy.select_action(pre(observation)))
+    assert action.shape == (1, 2) and torch.isfinite(action).all()
+    if head != "bc":
+        assert policy.last_skill.shape == (1,)
+
+
+@pytest.mark.slow
+def test_unknown_head_error_reaches_the_lerobot_train_user(switching_dataset, tmp_path):
+    result = lerobot_train(switching_dataset, tmp_path / "run", "--policy.head=gmm")
+    assert result.returncode != 0
+    assert "policy.head: expected one of" in result.stderr + result.stdout
