@@ -29,6 +29,8 @@ class StateBackbone(nn.Module):
         self.feature_dim = hidden_dims[-1]
 
     def observation_vector(self, batch: dict[str, Tensor]) -> Tensor:
+        if len(self.state_keys) == 1:
+            return batch[self.state_keys[0]]
         return torch.cat([batch[k] for k in self.state_keys], dim=-1)
 
     def forward(self, obs: Tensor) -> Tensor:

@@ -139,17 +139,23 @@ class SkillHead(nn.Module):
     def act(
         self, h: Tensor, sample_latent: bool, skill_selection: str, sample_action: bool
     ) -> tuple[Tensor, Tensor, Tensor]:
-        """Algorithm 1: z from the encoder, c from the switcher, u = mean_c(z). Returns u, z, c."""
+        """Algorithm 1: z from the encoder, c from the switcher, u = mean_c(z). Returns u, z, c.
+
+        Only the chosen skill's mean is computed (the hot path of a control loop).
+        """
         z = self.latent(h, sample_latent)
-        log_prior, means, stds = self.components(z)
-        if skill_selection == "sample":
-            skill = D.Categorical(logits=log_prior).sample()
+        logits = self.switcher(z)
+        skill = D.Categorical(logits=logits).sample() if skill_selection == "sample" else logits.argmax(-1)
+        if self.feedback:  # K_c (g_c − z) for c = skill, eq. 2
+            action = torch.bmm(self.gains[skill], (self.goals[skill] - z).unsqueeze(-1)).squeeze(-1)
         else:
-            skill = log_prior.argmax(-1)
-        index = skill[:, None, None].expand(-1, 1, self.action_dim)
-        action = means.gather(1, index).squeeze(1)
+            means = self.means(z).view(-1, self.n_skills, self.action_dim)
+            action = means[torch.arange(len(skill)), skill]
+            if self.tanh_means:
+                action = torch.tanh(action)
         if sample_action:
-            action = action + stds.gather(1, index).squeeze(1) * torch.randn_like(action)
+            stds = eq.positive_std(self.action_std(z).view(-1, self.n_skills, self.action_dim), self.floor)
+            action = action + stds[torch.arange(len(skill)), skill] * torch.randn_like(action)
         return action, z, skill
 
     def infer(self, h: Tensor, action: Tensor | None, sample_latent: bool) -> SkillInference:

@@ -28,6 +28,7 @@ class LatentFB(nn.Module):
         )
 
     def features(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+        """The observation vector o (B, D) and the trunk features h."""
         obs = self.backbone.observation_vector(batch)
         return obs, self.backbone(obs)
 
@@ -101,20 +102,20 @@ class LatentFBPolicy(PreTrainedPolicy):
 
     # --- execution ----------------------------------------------------------------------------------
     @torch.no_grad()
-    def predict_action_chunk(self, batch: dict[str, Tensor]) -> Tensor:
-        """(B, 1, A): one action per step, as in the paper."""
-        self.eval()
+    def select_action(self, batch: dict[str, Tensor]) -> Tensor:
+        """Algorithm 1 for a batch of observations: (B, A). Sets `last_skill` and `last_latent`."""
+        if self.training:  # checked, not forced: Module.eval() walks every submodule on each call
+            self.eval()
         self._check_batch(batch, need_action=False, check_finite=True)
         _, h = self.model.features(batch)
         cfg = self.config
         action, z, skill = self.model.head.act(h, cfg.sample_latent, cfg.skill_selection, cfg.sample_action)
         self.last_latent, self.last_skill = z, skill
-        return action.unsqueeze(1)
+        return action
 
-    @torch.no_grad()
-    def select_action(self, batch: dict[str, Tensor]) -> Tensor:
-        """Algorithm 1 for a batch of observations: (B, A). Sets `last_skill` and `last_latent`."""
-        return self.predict_action_chunk(batch)[:, 0]
+    def predict_action_chunk(self, batch: dict[str, Tensor]) -> Tensor:
+        """(B, 1, A): one action per step, as in the paper."""
+        return self.select_action(batch).unsqueeze(1)
 
     @torch.no_grad()
     def infer_skills(self, batch: dict[str, Tensor], use_actions: bool = True) -> SkillInference:
