@@ -1,0 +1,95 @@
+"""Scripted closed-loop experts that generate demonstrations (`latentfb-collect`).
+
+An expert maps the env's flat state (the array LeRobot stores as `observation.state`) to an action.
+`EXPERTS` maps an env type (`--env.type`) to a factory that builds the expert from the env config, so
+other envs' experts (e.g. MetaWorld's shipped `metaworld.policies`) can plug in.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from lerobot.envs.configs import EnvConfig
+
+from lerobot_latentfb.envs.fetch_push import GRIPPER_CLOSED
+
+Expert = Callable[[np.ndarray], np.ndarray]
+
+ACTION_SCALE = 0.05  # FetchPush moves the gripper target by 0.05 m per unit of action
+
+
+@dataclass
+class FetchPushExpert:
+    """Push the block to the goal: a switching feedback controller with three modes.
+
+    - approach: go to a point `behind` m behind the block on the block->goal line, at block height;
+      when the straight path would hit the block, travel `clearance` m above it and descend at the point;
+    - push: move along the line with a clipped proportional law on the block's distance to the goal,
+      correcting the lateral offset so the push goes through the block's centre;
+    - hold: stop once the block is within `hold_radius` of the goal (success needs it there at the end).
+    The mode is a function of the observation only (no memory): drifting off the line re-approaches.
+    """
+
+    behind: float = 0.06
+    clearance: float = 0.07
+    hold_radius: float = 0.02
+    push_gain: float = 8.0  # push speed in action units per m of block-goal distance
+    max_push: float = 0.4
+    max_move: float = 1.0
+    line_tolerance: float = 0.015  # max lateral / vertical offset from the push line
+    use_gripper: bool = False  # emit the 4-d action (gripper closed) for FetchPushEnvConfig(use_gripper=True)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        action = self._move(obs)
+        return np.append(action, np.float32(GRIPPER_CLOSED)) if self.use_gripper else action
+
+    def _move(self, obs: np.ndarray) -> np.ndarray:
+        grip, block, goal = obs[0:3], obs[3:6], obs[25:28]
+        to_goal = goal[:2] - block[:2]
+        dist = float(np.linalg.norm(to_goal))
+        if dist < self.hold_radius:
+            return np.zeros(3, dtype=np.float32)
+        u = to_goal / dist
+        rel = grip[:2] - block[:2]
+        along = float(rel @ u)  # < 0: the gripper is behind the block
+        lateral = rel - along * u
+        # Behind the block (but not touching its centre) on the line, at block height: push.
+        on_line = np.linalg.norm(lateral) < self.line_tolerance and -2 * self.behind < along < -0.02
+        at_height = abs(grip[2] - block[2]) < self.line_tolerance
+        if on_line and at_height:
+            return self._push(grip, block, u, dist, lateral)
+        return self._approach(grip, block, u)
+
+    def _push(
+        self, grip: np.ndarray, block: np.ndarray, u: np.ndarray, dist: float, lateral: np.ndarray
+    ) -> np.ndarray:
+        speed = min(self.push_gain * dist, self.max_push)
+        xy = u * speed - lateral / ACTION_SCALE
+        z = (block[2] - grip[2]) / ACTION_SCALE
+        return np.clip(np.array([xy[0], xy[1], z]), -1.0, 1.0).astype(np.float32)
+
+    def _approach(self, grip: np.ndarray, block: np.ndarray, u: np.ndarray) -> np.ndarray:
+        target = np.array([*(block[:2] - u * self.behind), block[2]])
+        if _segment_distance(block[:2], grip[:2], target[:2]) < self.behind * 0.9:
+            # The block is in the way: climb first, then cross above it.
+            high = block[2] + self.clearance
+            if grip[2] < high - 0.02:
+                target = np.array([grip[0], grip[1], high])
+            else:
+                target[2] = high
+        delta = (target - grip) / ACTION_SCALE
+        return np.clip(delta, -self.max_move, self.max_move).astype(np.float32)
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Distance from point p to the segment [a, b] (2-d)."""
+    ab = b - a
+    t = float(np.clip((p - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0))
+    return float(np.linalg.norm(p - (a + t * ab)))
+
+
+EXPERTS: dict[str, Callable[[EnvConfig], Expert]] = {
+    "fetch_push": lambda cfg: FetchPushExpert(use_gripper=getattr(cfg, "use_gripper", False)),
+}

@@ -1,0 +1,203 @@
+"""FetchPush (gymnasium-robotics v4) as the paper uses it, and its LeRobot env config `fetch_push`.
+
+The paper's variant: observation = the 25-d `observation` with the 3-d `desired_goal` appended (28-d),
+3-d actions (gripper held closed), 50 steps, and success = block on target at the END of the episode.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig
+from lerobot.utils.constants import ACTION, OBS_STATE
+
+from lerobot_latentfb.errors import LatentFBError
+
+KNOWN_TASKS = ("FetchPush-v4", "FetchPushDense-v4")  # sparse / dense reward; same dynamics and success
+TASK_DESCRIPTION = "Push the block to the target."
+STATE_KEY = "agent_pos"  # raw key that LeRobot's preprocess_observation maps to observation.state
+STATE_NAMES = [
+    *(f"grip_pos_{a}" for a in "xyz"),
+    *(f"block_pos_{a}" for a in "xyz"),
+    *(f"block_rel_pos_{a}" for a in "xyz"),
+    "finger_r",
+    "finger_l",
+    *(f"block_rot_{a}" for a in "xyz"),
+    *(f"block_rel_velp_{a}" for a in "xyz"),
+    *(f"block_velr_{a}" for a in "xyz"),
+    *(f"grip_velp_{a}" for a in "xyz"),
+    "finger_vel_r",
+    "finger_vel_l",
+    *(f"goal_{a}" for a in "xyz"),
+]
+ACTION_NAMES = ["dx", "dy", "dz", "gripper"]
+GRIPPER_CLOSED = -1.0
+
+
+def check_task(task: str | None) -> str:
+    """Return `task` if it is a FetchPush id this module supports, else raise LatentFBError."""
+    if task not in KNOWN_TASKS:
+        raise LatentFBError(
+            "env.task", f"one of {list(KNOWN_TASKS)}", repr(task), f"pass --env.task={KNOWN_TASKS[0]}"
+        )
+    return task
+
+
+class FetchPushEnv(gym.Wrapper):
+    """Flat 28-d float32 state under `agent_pos`, 3-d (or 4-d) actions, success only at the episode end.
+
+    `info["is_success"]` is the real success at the final step (truncation) and False before it, because
+    lerobot-eval counts an episode as a success when is_success is true at ANY step.
+    `info["block_on_target"]` is the per-step success of the underlying env, for diagnostics.
+    """
+
+    task_description = TASK_DESCRIPTION
+
+    def __init__(self, env: gym.Env, task: str, use_gripper: bool = False):
+        super().__init__(env)
+        self.task = task
+        self.use_gripper = use_gripper
+        self.observation_space = gym.spaces.Dict(
+            {STATE_KEY: gym.spaces.Box(-np.inf, np.inf, shape=(len(STATE_NAMES),), dtype=np.float32)}
+        )
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(4 if use_gripper else 3,), dtype=np.float32)
+        # The software renderer spends most of its time on MuJoCo's 4096² shadow map; the GL context is
+        # created at the first render(), so this must be set before it.
+        self.env.unwrapped.model.vis.quality.shadowsize = 0
+        self.env.unwrapped.model.vis.quality.offsamples = 0
+
+    @staticmethod
+    def flatten(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """FetchPush's goal dict -> {'agent_pos': observation ++ desired_goal} as float32."""
+        state = np.concatenate([obs["observation"], obs["desired_goal"]]).astype(np.float32)
+        return {STATE_KEY: state}
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        return self.flatten(obs), {"is_success": False, "block_on_target": bool(info.get("is_success"))}
+
+    def step(self, action: np.ndarray):
+        action = np.asarray(action, dtype=np.float32)
+        if action.shape != self.action_space.shape:
+            raise LatentFBError(
+                "action",
+                f"shape {self.action_space.shape}",
+                f"shape {action.shape}",
+                "match the policy's action size with --env.use_gripper (false: 3-d, true: 4-d)",
+            )
+        if not self.use_gripper:
+            action = np.append(action, np.float32(GRIPPER_CLOSED))
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        on_target = bool(info["is_success"])
+        info = {**info, "block_on_target": on_target, "is_success": on_target and (terminated or truncated)}
+        return self.flatten(obs), reward, terminated, truncated, info
+
+
+def make_fetch_push_env(
+    seed: int | None = None,
+    task: str = KNOWN_TASKS[0],
+    episode_length: int = 50,
+    use_gripper: bool = False,
+    render_mode: str | None = "rgb_array",
+    width: int = 256,
+    height: int = 256,
+) -> FetchPushEnv:
+    """Build one wrapped FetchPush env. With `seed`, its RNG is seeded (by a first reset).
+
+    The gymnasium-robotics ids are registered here, not only at import, so that this also works as the
+    factory of an AsyncVectorEnv worker (a fresh forkserver process).
+    """
+    import gymnasium_robotics
+    import mujoco
+
+    if tuple(int(p) for p in mujoco.__version__.split(".")[:2]) >= (3, 12):
+        # gymnasium-robotics 1.4.2 compares joint types with MuJoCo enums that changed in 3.12.
+        raise LatentFBError(
+            "mujoco", "a version below 3.12", mujoco.__version__, "pip install 'mujoco>=3.2,<3.12'"
+        )
+    gym.register_envs(gymnasium_robotics)
+    if render_mode is not None and not os.environ.get("DISPLAY"):
+        # Headless: MuJoCo's default GLFW backend cannot render (lerobot-eval renders videos by default).
+        os.environ.setdefault("MUJOCO_GL", "egl")
+    base = gym.make(
+        check_task(task),
+        max_episode_steps=episode_length,
+        render_mode=render_mode,
+        width=width,
+        height=height,
+        disable_env_checker=True,
+    )
+    env = FetchPushEnv(base, task=task, use_gripper=use_gripper)
+    if seed is not None:
+        env.reset(seed=seed)
+        env.action_space.seed(seed)
+    return env
+
+
+@EnvConfig.register_subclass("fetch_push")
+@dataclass
+class FetchPushEnvConfig(EnvConfig):
+    """`--env.type=fetch_push`: the paper's FetchPush (28-d state, 3-d action, success at the end)."""
+
+    task: str | None = KNOWN_TASKS[0]
+    fps: int = 25  # FetchPush control step: 20 substeps x 0.002 s = 0.04 s
+    episode_length: int = 50
+    use_gripper: bool = False  # True: expose the full 4-d action (FetchPush ignores the gripper anyway)
+    render_mode: str = "rgb_array"
+    visualization_width: int = 256
+    visualization_height: int = 256
+    features: dict[str, PolicyFeature] = field(
+        default_factory=lambda: {
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(3,)),
+            STATE_KEY: PolicyFeature(type=FeatureType.STATE, shape=(len(STATE_NAMES),)),
+        }
+    )
+    features_map: dict[str, str] = field(default_factory=lambda: {ACTION: ACTION, STATE_KEY: OBS_STATE})
+
+    def __post_init__(self):
+        check_task(self.task)
+        if self.episode_length < 1:
+            raise LatentFBError("env.episode_length", "an integer >= 1", str(self.episode_length), "use 50")
+        self.features[ACTION] = PolicyFeature(type=FeatureType.ACTION, shape=(self.action_dim,))
+
+    @property
+    def action_dim(self) -> int:
+        return 4 if self.use_gripper else 3
+
+    @property
+    def feature_names(self) -> dict[str, list[str]]:
+        """Per-dimension names for the dataset features (keys as in `features_map` values)."""
+        return {OBS_STATE: list(STATE_NAMES), ACTION: ACTION_NAMES[: self.action_dim]}
+
+    @property
+    def gym_kwargs(self) -> dict[str, Any]:
+        return {
+            "task": self.task,
+            "episode_length": self.episode_length,
+            "use_gripper": self.use_gripper,
+            "render_mode": self.render_mode,
+            "width": self.visualization_width,
+            "height": self.visualization_height,
+        }
+
+    def create_envs(
+        self, n_envs: int, use_async_envs: bool = False
+    ) -> dict[str, dict[int, gym.vector.VectorEnv]]:
+        """{'fetch_push': {0: VectorEnv}}, the single-task shape lerobot-eval iterates over."""
+        if n_envs < 1:
+            raise LatentFBError("n_envs", "an integer >= 1", str(n_envs), "pass --eval.batch_size=1 or more")
+        # A partial of a module-level function pickles by reference into forkserver workers.
+        env_fns = [functools.partial(make_fetch_push_env, **self.gym_kwargs) for _ in range(n_envs)]
+        # SAME_STEP: the terminal step's info arrives in info["final_info"], which lerobot-eval reads first.
+        kwargs: dict[str, Any] = {"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}
+        if use_async_envs and n_envs > 1:
+            vec: gym.vector.VectorEnv = gym.vector.AsyncVectorEnv(env_fns, context="forkserver", **kwargs)
+        else:
+            vec = gym.vector.SyncVectorEnv(env_fns, **kwargs)
+        return {self.type: {0: vec}}
