@@ -1,0 +1,93 @@
+"""`latentfb-collect`: record scripted-expert demonstrations as a LeRobotDataset.
+
+    latentfb-collect --env.type=fetch_push --n_episodes=200 --seed=0 --root=data/fetch_push
+
+Episode i uses seed `seed + i`. Only successful episodes are kept unless `--keep_failed=true`.
+Without `--root` the dataset goes to `$HF_LEROBOT_HOME/<repo_id>`, where lerobot-train finds it.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import datasets
+import draccus
+from lerobot.envs.configs import EnvConfig
+from lerobot.utils.constants import HF_LEROBOT_HOME
+
+from lerobot_latentfb.datasets.collect import check_new_root, collect_episodes, write_dataset
+from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
+from lerobot_latentfb.errors import LatentFBError
+
+
+@dataclass
+class CollectConfig:
+    """Flags of `latentfb-collect`."""
+
+    # Env to roll out (`--env.type=fetch_push`, plus its `--env.*` options); needs an expert in EXPERTS.
+    env: EnvConfig = field(default_factory=FetchPushEnvConfig)
+    # Number of expert rollouts; episode i starts from seed `seed + i`.
+    n_episodes: int = 200
+    seed: int = 0
+    # Dataset folder; must not exist. Default: $HF_LEROBOT_HOME/<repo_id>.
+    root: Path | None = None
+    repo_id: str = "local/fetch_push"
+    # Also write the episodes where the expert failed (by default they are dropped).
+    keep_failed: bool = False
+    # Show tqdm progress bars.
+    progress: bool = True
+
+    @property
+    def dataset_root(self) -> Path:
+        return Path(self.root) if self.root is not None else HF_LEROBOT_HOME / self.repo_id
+
+
+def run(cfg: CollectConfig) -> Path:
+    """Collect, filter and write; returns the dataset folder."""
+    root = check_new_root(cfg.dataset_root)  # before the rollouts, not after them
+    episodes = collect_episodes(cfg.env, cfg.n_episodes, cfg.seed, progress=cfg.progress)
+    n_success = sum(e.success for e in episodes)
+    print(f"expert success: {n_success}/{len(episodes)} ({100 * n_success / len(episodes):.1f}%)")
+    if not cfg.keep_failed:
+        episodes = [e for e in episodes if e.success]
+        print(
+            f"dropped {cfg.n_episodes - len(episodes)} failed episode(s) (keep them with --keep_failed=true)"
+        )
+    if not episodes:
+        raise LatentFBError(
+            "episodes",
+            "at least one successful episode",
+            f"0 of {cfg.n_episodes}",
+            "check the env settings, collect more episodes or pass --keep_failed=true",
+        )
+    datasets.disable_progress_bars()  # HF datasets prints one "Map" bar per saved episode
+    write_dataset(episodes, cfg.env, cfg.repo_id, root, progress=cfg.progress)
+    n_frames = sum(len(e.actions) for e in episodes)
+    print(f"wrote {len(episodes)} episodes, {n_frames} frames to {root}")
+    return root
+
+
+def parse(args: list[str]) -> CollectConfig:
+    """draccus parse; `--env.*` flags alone imply `--env.type=fetch_push` (draccus needs the type)."""
+    if any(a.startswith("--env.") for a in args) and not any(a.startswith("--env.type") for a in args):
+        args = ["--env.type=fetch_push", *args]
+    try:
+        return draccus.parse(CollectConfig, args=args)
+    except draccus.utils.DecodingError as err:
+        # draccus wraps errors raised in config __post_init__; surface ours as they are.
+        cause = err.__cause__ or err.__context__
+        while cause is not None and not isinstance(cause, LatentFBError):
+            cause = cause.__cause__ or cause.__context__
+        if cause is None:
+            raise
+        raise cause from None
+
+
+def main(argv: list[str] | None = None) -> None:
+    run(parse(sys.argv[1:] if argv is None else argv))
+
+
+if __name__ == "__main__":
+    main()
