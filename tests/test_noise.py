@@ -1,0 +1,138 @@
+"""Seeded observation / plant noise: zero at scale 0, the requested std, reproducible, errors."""
+
+import numpy as np
+import pytest
+import torch
+from lerobot.configs import FeatureType, NormalizationMode, PolicyFeature
+from lerobot.processor import NormalizerProcessorStep, PolicyProcessorPipeline
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
+
+from lerobot_latentfb.errors import LatentFBError
+from lerobot_latentfb.evaluation.noise import (
+    ActionNoiseStep,
+    ObservationNoiseStep,
+    load_normalizer_stats,
+    noise_stds,
+    validate_scale,
+    with_noise,
+)
+
+STD = np.array([0.5, 2.0, 0.0, 10.0], dtype=np.float32)
+
+
+def observe(step: ObservationNoiseStep, seeds: list[int], steps: int) -> np.ndarray:
+    """Noise added to a zero observation over `steps` calls: (steps, batch, dim)."""
+    step.reseed(seeds)
+    zeros = torch.zeros(len(seeds), len(STD))
+    return np.stack([step.observation({OBS_STATE: zeros.clone()})[OBS_STATE].numpy() for _ in range(steps)])
+
+
+def test_scale_zero_is_exactly_no_noise():
+    step = ObservationNoiseStep({OBS_STATE: STD}, scale=0.0)
+    step.reseed([1, 2])
+    obs = {OBS_STATE: torch.randn(2, 4), OBS_ENV_STATE: torch.randn(2, 3)}
+    out = step.observation(dict(obs))
+    assert all(torch.equal(out[k], obs[k]) for k in obs)
+    action = torch.randn(2, 3)
+    assert torch.equal(ActionNoiseStep({ACTION: STD[:3]}, scale=0.0).action(action), action)
+
+
+def test_noise_has_requested_per_dimension_std():
+    scale, seeds, steps = 0.3, list(range(8)), 2000
+    noise = observe(ObservationNoiseStep({OBS_STATE: STD}, scale), seeds, steps).reshape(-1, len(STD))
+    n = noise.shape[0]
+    expected = scale * STD
+    # Standard errors of a Gaussian sample's std and mean: σ / sqrt(2(n − 1)) and σ / sqrt(n); 5 SE each.
+    assert np.all(np.abs(noise.std(axis=0, ddof=1) - expected) <= 5 * expected / np.sqrt(2 * (n - 1)))
+    assert np.all(np.abs(noise.mean(axis=0)) <= 5 * expected / np.sqrt(n))
+    assert np.all(noise[:, STD == 0] == 0)  # a constant training feature gets no noise
+
+
+def test_same_seed_same_noise_and_scales_share_draws():
+    a = observe(ObservationNoiseStep({OBS_STATE: STD}, 0.1), [7, 8], 5)
+    b = observe(ObservationNoiseStep({OBS_STATE: STD}, 0.1), [7, 8], 5)
+    assert np.array_equal(a, b)
+    # An episode's noise depends on its seed only, not on its position or neighbours in the batch.
+    alone = observe(ObservationNoiseStep({OBS_STATE: STD}, 0.1), [8], 5)
+    assert np.array_equal(a[:, 1], alone[:, 0])
+    assert not np.allclose(a[:, 0], a[:, 1])
+    # The same standard normals at every scale (common random numbers): only multiplied by σ.
+    double = observe(ObservationNoiseStep({OBS_STATE: STD}, 0.2), [7, 8], 5)
+    assert np.allclose(double, 2 * a, atol=1e-6)
+
+
+def test_reseed_restarts_the_episode_noise():
+    step = ObservationNoiseStep({OBS_STATE: STD}, 0.1)
+    first = observe(step, [3], 4)
+    assert np.array_equal(observe(step, [3], 4), first)
+
+
+def test_plant_noise_std_and_own_stream():
+    step = ActionNoiseStep({ACTION: np.array([1.0, 4.0], dtype=np.float32)}, scale=0.5)
+    step.reseed(list(range(4)))
+    draws = torch.cat([step.action(torch.zeros(4, 2)) for _ in range(2000)]).numpy()
+    n, expected = draws.shape[0], np.array([0.5, 2.0])
+    assert np.all(np.abs(draws.std(axis=0, ddof=1) - expected) <= 5 * expected / np.sqrt(2 * (n - 1)))
+    # Plant and observation noise of one episode never share draws.
+    step.reseed([5])
+    obs_step = ObservationNoiseStep({OBS_STATE: np.ones(2, dtype=np.float32)}, 0.5)
+    obs_step.reseed([5])
+    assert not torch.allclose(step.action(torch.zeros(1, 2)), obs_step.add(OBS_STATE, torch.zeros(1, 2)))
+
+
+def test_unseeded_batch_is_an_error():
+    step = ObservationNoiseStep({OBS_STATE: STD}, 0.1)
+    step.reseed([1])
+    with pytest.raises(RuntimeError, match="seeded for 1 episodes"):
+        step.observation({OBS_STATE: torch.zeros(2, 4)})
+
+
+def test_with_noise_wraps_the_env_processors():
+    obs_step, act_step = ObservationNoiseStep({OBS_STATE: STD}, 0.1), ActionNoiseStep({ACTION: STD}, 0.1)
+    pre, post = with_noise(
+        PolicyProcessorPipeline(steps=[]), PolicyProcessorPipeline(steps=[]), obs_step, act_step
+    )
+    assert pre.steps[-1] is obs_step and post.steps[0] is act_step
+    obs_step.reseed([1])
+    act_step.reseed([1])
+    out = pre({OBS_STATE: torch.zeros(1, 4), "task": [""]})
+    assert out[OBS_STATE].abs().sum() > 0 and out["task"] == [""]
+    assert post({ACTION: torch.zeros(1, 4)})[ACTION].abs().sum() > 0
+
+
+@pytest.mark.parametrize("bad", [-0.1, "0.1", "abc", float("nan"), float("inf"), None, True])
+def test_bad_scale_is_a_clear_error(bad):
+    with pytest.raises(LatentFBError, match="noise_scales\\[2\\]: expected a finite number ≥ 0"):
+        validate_scale(bad, "noise_scales[2]")
+
+
+def test_scale_accepts_ints():
+    assert validate_scale(0, "s") == 0.0 and isinstance(validate_scale(1, "s"), float)
+
+
+def save_preprocessor(path, stats: dict) -> None:
+    """A policy_preprocessor.json + normaliser .safetensors exactly as LeRobot writes them."""
+    features = {key: PolicyFeature(FeatureType.STATE, (len(s["std"]),)) for key, s in stats.items()}
+    step = NormalizerProcessorStep(
+        features=features, norm_map={FeatureType.STATE: NormalizationMode.MEAN_STD}, stats=stats
+    )
+    PolicyProcessorPipeline(steps=[step], name="policy_preprocessor").save_pretrained(path)
+
+
+def test_stats_read_from_the_saved_normaliser(tmp_path):
+    save_preprocessor(tmp_path, {OBS_STATE: {"mean": np.zeros(4), "std": STD}})
+    stats = load_normalizer_stats(tmp_path)
+    assert np.array_equal(noise_stds(stats, [OBS_STATE], "ckpt")[OBS_STATE], STD)
+
+
+def test_missing_stats_name_the_key(tmp_path):
+    save_preprocessor(tmp_path, {OBS_STATE: {"mean": np.zeros(4), "std": STD}})
+    with pytest.raises(LatentFBError, match="observation.environment_state"):
+        noise_stds(load_normalizer_stats(tmp_path), [OBS_ENV_STATE], str(tmp_path))
+    with pytest.raises(LatentFBError, match="'std'"):
+        noise_stds({OBS_STATE: {"min": np.zeros(4)}}, [OBS_STATE], "ckpt")
+
+
+def test_missing_preprocessor_file(tmp_path):
+    with pytest.raises(LatentFBError, match="policy_preprocessor.json"):
+        load_normalizer_stats(tmp_path)
