@@ -1,0 +1,90 @@
+"""Load any LeRobot checkpoint through LeRobot's factory, as lerobot-eval does, and check it fits an env."""
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from lerobot.configs import FeatureType, PolicyFeature, PreTrainedConfig
+from lerobot.envs.configs import EnvConfig
+from lerobot.envs.utils import env_to_policy_features
+from lerobot.policies import PreTrainedPolicy, make_policy, make_pre_post_processors
+from lerobot.processor import PolicyProcessorPipeline
+
+from lerobot_latentfb.errors import LatentFBError
+
+CONFIG_FILE = "config.json"
+# Where lerobot-train puts the newest checkpoint of an output_dir.
+LAST_CHECKPOINT = Path("checkpoints/last/pretrained_model")
+
+
+@dataclass
+class LoadedPolicy:
+    """A policy with its own saved pre/post-processors (normaliser stats included)."""
+
+    path: Path
+    policy: PreTrainedPolicy
+    preprocessor: PolicyProcessorPipeline
+    postprocessor: PolicyProcessorPipeline
+
+    @property
+    def config(self) -> PreTrainedConfig:
+        return self.policy.config
+
+
+def resolve_checkpoint(path: str | Path) -> Path:
+    """The `pretrained_model` folder for `path`, which may also be a lerobot-train output_dir."""
+    path = Path(path)
+    for candidate in (path, path / LAST_CHECKPOINT):
+        if (candidate / CONFIG_FILE).is_file():
+            return candidate
+    raise LatentFBError(
+        "policy_paths",
+        f"a local pretrained_model folder with {CONFIG_FILE}",
+        f"{path} (no {CONFIG_FILE} there or under {LAST_CHECKPOINT})",
+        "pass <train output_dir>/checkpoints/<step>/pretrained_model",
+    )
+
+
+def check_features(name: str, policy_cfg: PreTrainedConfig, env_cfg: EnvConfig) -> None:
+    """Raise a LatentFBError naming every policy input/output key the env does not provide (or shapes)."""
+    env_features = env_to_policy_features(env_cfg)
+    wanted: dict[str, PolicyFeature] = {**policy_cfg.input_features, **policy_cfg.output_features}
+    bad = {
+        key: ft
+        for key, ft in wanted.items()
+        if key not in env_features or tuple(env_features[key].shape) != tuple(ft.shape)
+    }
+    if bad:
+        expected = {key: tuple(ft.shape) for key, ft in bad.items()}
+        found = {key: tuple(ft.shape) for key, ft in env_features.items()}
+        raise LatentFBError(
+            f"policy {name!r} features {sorted(bad)}",
+            f"env {env_cfg.type!r} to provide {expected}",
+            f"env features {found}",
+            "evaluate on the env (and --env.* options) the policy was trained for",
+        )
+
+
+def state_keys(policy_cfg: PreTrainedConfig) -> list[str]:
+    """The policy's non-image observation keys (`observation.state`, `observation.environment_state`...)."""
+    return sorted(
+        k for k, ft in policy_cfg.input_features.items() if ft.type in (FeatureType.STATE, FeatureType.ENV)
+    )
+
+
+def load_policy(name: str, path: str | Path, env_cfg: EnvConfig, device: str | None = None) -> LoadedPolicy:
+    """Load a checkpoint as lerobot-eval does (config type → class, saved processors), in eval mode."""
+    path = resolve_checkpoint(path)
+    cfg = PreTrainedConfig.from_pretrained(path)
+    cfg.pretrained_path = path
+    if device is not None:
+        cfg.device = device
+    # Before make_policy, which overwrites output_features with the env's and loads weights non-strictly.
+    check_features(name, cfg, env_cfg)
+    policy = make_policy(cfg=cfg, env_cfg=env_cfg)
+    policy.eval()
+    preprocessor, postprocessor = make_pre_post_processors(
+        policy_cfg=cfg,
+        pretrained_path=str(path),
+        preprocessor_overrides={"device_processor": {"device": str(policy.config.device)}},
+    )
+    return LoadedPolicy(path, policy, preprocessor, postprocessor)

@@ -1,0 +1,83 @@
+"""Write a robustness result as robustness.json, robustness.md (table with Wilson CIs) and robustness.png."""
+
+import json
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")  # headless: no display on CI / servers
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def markdown(result: dict[str, Any]) -> str:
+    """A policy × noise-scale table of success % [95% Wilson CI], with the AUC and the run's provenance."""
+    scales = result["noise_scales"]
+    machine = result["machine"]
+    lines = [
+        f"# Robustness on `{result['env']}` ({result['env_task']})",
+        "",
+        f"Command: `{result['command']}`",
+        "",
+        f"Machine: {machine['host']}, {machine['platform']}, {machine['cpu_count']} CPUs, "
+        f"GPU {machine['gpu'] or 'none'}; torch {machine['torch']}, lerobot {machine['lerobot']}.",
+        "",
+        f"Episode seeds {result['episode_seeds'][0]}–{result['episode_seeds'][-1]} at every scale "
+        f"({result['n_episodes_per_task']} per task, tasks {', '.join(result['tasks'])}); observation noise "
+        f"std = σ × training-data std; plant noise σ = {result['plant_noise_scale']:g}. "
+        "Cells: success % [95% Wilson interval]; AUC: trapezoid area of success over the σ range / range.",
+        "",
+        "| policy | " + " | ".join(f"σ={s:g}" for s in scales) + " | AUC |",
+        "|---|" + "---|" * (len(scales) + 1),
+    ]
+    for name, p in result["policies"].items():
+        cells = [
+            f"{100 * s:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]"
+            for s, lo, hi in zip(p["success"], p["ci_low"], p["ci_high"], strict=True)
+        ]
+        auc = "–" if p["auc"] is None else f"{100 * p['auc']:.1f}"
+        lines.append(f"| {name} (n={p['n_episodes']}) | " + " | ".join(cells) + f" | {auc} |")
+    lines += [
+        "",
+        "Checkpoints: " + "; ".join(f"{n}: `{p['path']}`" for n, p in result["policies"].items()),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def plot(result: dict[str, Any], path: Path) -> None:
+    """Success vs σ, one curve per policy with its Wilson 95% band."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    scales = result["noise_scales"]
+    for name, p in result["policies"].items():
+        auc = "" if p["auc"] is None else f" (AUC {100 * p['auc']:.1f}%)"
+        (line,) = ax.plot(scales, [100 * s for s in p["success"]], marker="o", label=name + auc)
+        ax.fill_between(
+            scales,
+            [100 * v for v in p["ci_low"]],
+            [100 * v for v in p["ci_high"]],
+            color=line.get_color(),
+            alpha=0.2,
+        )
+    ax.set(
+        xlabel="observation noise σ (× training-data std)",
+        ylabel="success (%)",
+        ylim=(0, 100),
+        title=f"{result['env']}: success vs noise ({result['n_episodes_per_task']} episodes/scale)",
+    )
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def write_report(result: dict[str, Any], output_dir: str | Path) -> dict[str, Path]:
+    """Write the three files into `output_dir` (created if needed); return their paths."""
+    out = Path(output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"json": out / "robustness.json", "md": out / "robustness.md", "png": out / "robustness.png"}
+    paths["json"].write_text(json.dumps(result, indent=2) + "\n")
+    paths["md"].write_text(markdown(result))
+    plot(result, paths["png"])
+    return paths

@@ -1,0 +1,77 @@
+"""`latentfb-robustness`: success vs observation-noise scale for LeRobot policies on matched episode seeds.
+
+    latentfb-robustness --policy_paths='[out/a/checkpoints/last/pretrained_model,out/b]' \\
+        --policy_names='[latentfb,mdn]' --env.type=fetch_push \\
+        --noise_scales='[0,0.05,0.1,0.15,0.2,0.25,0.3]' --n_episodes=50 --seed=1000 \\
+        --output_dir=outputs/robustness/fetch_push
+
+Writes robustness.json, robustness.md and robustness.png into --output_dir.
+"""
+
+import logging
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lerobot.configs import parser
+from lerobot.envs.configs import EnvConfig
+from lerobot.utils.import_utils import register_third_party_plugins
+
+import lerobot_latentfb  # noqa: F401  (registers the latentfb policy and the fetch_push env)
+from lerobot_latentfb.errors import LatentFBError
+from lerobot_latentfb.evaluation.report import write_report
+from lerobot_latentfb.evaluation.robustness import evaluate_robustness
+
+PAPER_SCALES = [0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3]  # the paper's FetchPush sweep (AUC over 0–0.3)
+
+
+@dataclass
+class RobustnessConfig:
+    """Flags of latentfb-robustness (LeRobot style: --env.type=..., lists as '[a,b]')."""
+
+    env: EnvConfig  # any LeRobot env type: --env.type=fetch_push | pusht | metaworld ...
+    policy_paths: list[str] = field(default_factory=list)  # pretrained_model folders or train output dirs
+    policy_names: list[str] | None = None  # report labels, one per path (default: run folder names)
+    noise_scales: list[float] = field(default_factory=lambda: list(PAPER_SCALES))  # σ, × training std
+    plant_noise_scale: float = 0.0  # σ of noise on the executed action (× action std), at every scale
+    noise_keys: list[str] | None = None  # observation keys to perturb (default: all state/env-state inputs)
+    n_episodes: int = 50  # per scale (and per task), the same seeds at every scale
+    seed: int = 1000  # episode seeds are seed, seed + 1, ... (as lerobot-eval's --seed)
+    batch_size: int = 10  # episodes run side by side in one vector env
+    use_async_envs: bool = False  # subprocess envs; on 2 cores the policy dominates, so sync is faster
+    device: str | None = None  # override the checkpoint's device, e.g. cpu
+    output_dir: Path = Path("outputs/robustness")
+
+
+@parser.wrap()
+def run(cfg: RobustnessConfig) -> dict:
+    result = evaluate_robustness(
+        cfg.policy_paths,
+        cfg.env,
+        cfg.noise_scales,
+        policy_names=cfg.policy_names,
+        n_episodes=cfg.n_episodes,
+        seed=cfg.seed,
+        plant_noise_scale=cfg.plant_noise_scale,
+        noise_keys=cfg.noise_keys,
+        batch_size=cfg.batch_size,
+        use_async_envs=cfg.use_async_envs,
+        device=cfg.device,
+    )
+    paths = write_report(result, cfg.output_dir)
+    logging.info("Wrote %s", ", ".join(str(p) for p in paths.values()))
+    print(paths["md"].read_text())
+    return result
+
+
+def main() -> None:
+    logging.basicConfig(level=logging.INFO)
+    register_third_party_plugins()  # other plugins' policy / env types, as lerobot-eval does
+    try:
+        run()
+    except LatentFBError as e:  # bad input: one clear line, no traceback
+        sys.exit(f"error: {e}")
+
+
+if __name__ == "__main__":
+    main()

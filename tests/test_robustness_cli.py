@@ -1,0 +1,261 @@
+"""latentfb-robustness end to end on two tiny lerobot-train checkpoints, plus its matched-seed guarantees.
+
+The slow tests train two 2-step `latentfb` checkpoints (heads latentfb and mdn) on a few random-action
+FetchPush episodes with a real `lerobot-train` subprocess.
+"""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from lerobot.configs import FeatureType, PolicyFeature, PreTrainedConfig
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.envs import make_env, make_env_pre_post_processors
+from lerobot.policies import make_policy, make_pre_post_processors
+from lerobot.scripts import lerobot_eval
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
+from lerobot.utils.random_utils import set_seed
+from safetensors.torch import load_file, save_file
+
+from lerobot_latentfb.envs import FetchPushEnvConfig, make_fetch_push_env
+from lerobot_latentfb.errors import LatentFBError
+from lerobot_latentfb.evaluation import robustness
+from lerobot_latentfb.evaluation.loading import check_features
+from lerobot_latentfb.evaluation.noise import ObservationNoiseStep
+from lerobot_latentfb.evaluation.robustness import episode_successes, evaluate_robustness, seed_batches
+
+BIN = Path(sys.executable).parent
+ENV = {**os.environ, "HF_HUB_OFFLINE": "1"}
+HEADS = ("latentfb", "mdn")
+
+
+def write_random_dataset(root: Path, n_episodes: int = 3) -> None:
+    """Random-action FetchPush episodes as a LeRobotDataset with the env's features (28-d state, 3-d act)."""
+    env = make_fetch_push_env(render_mode=None)
+    features = {
+        OBS_STATE: {"dtype": "float32", "shape": (28,), "names": None},
+        ACTION: {"dtype": "float32", "shape": (3,), "names": None},
+    }
+    dataset = LeRobotDataset.create(repo_id="local/random_push", fps=25, features=features, root=root)
+    rng = np.random.default_rng(0)
+    for episode in range(n_episodes):
+        obs, _ = env.reset(seed=episode)
+        for _ in range(50):
+            action = rng.uniform(-1, 1, 3).astype(np.float32)
+            dataset.add_frame({OBS_STATE: obs["agent_pos"], ACTION: action, "task": "push"})
+            obs, *_ = env.step(action)
+        dataset.save_episode()
+    dataset.finalize()
+    env.close()
+
+
+@pytest.fixture(scope="module")
+def checkpoints(tmp_path_factory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("robustness")
+    write_random_dataset(root / "dataset")
+    for head in HEADS:
+        cmd = [
+            str(BIN / "lerobot-train"),
+            "--policy.type=latentfb",
+            f"--policy.head={head}",
+            "--policy.device=cpu",
+            "--policy.push_to_hub=false",
+            "--steps=2",
+            "--batch_size=8",
+            "--num_workers=0",
+            "--save_freq=2",
+            "--dataset.repo_id=local/random_push",
+            f"--dataset.root={root / 'dataset'}",
+            "--wandb.enable=false",
+            f"--output_dir={root / head}",
+        ]
+        subprocess.run(cmd, env=ENV, check=True, capture_output=True, timeout=120)
+    return {head: root / head / "checkpoints" / "last" / "pretrained_model" for head in HEADS}
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [str(BIN / "latentfb-robustness"), *args], env=ENV, capture_output=True, text=True, timeout=120
+    )
+
+
+@pytest.mark.slow
+def test_cli_writes_json_markdown_and_plot(checkpoints, tmp_path):
+    out = tmp_path / "out"
+    proc = run_cli(
+        f"--policy_paths=[{checkpoints['latentfb']},{checkpoints['mdn']}]",
+        "--policy_names=[latentfb,mdn]",
+        "--env.type=fetch_push",
+        "--noise_scales=[0,0.2]",
+        "--n_episodes=3",
+        "--batch_size=2",
+        "--seed=1000",
+        f"--output_dir={out}",
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads((out / "robustness.json").read_text())
+    assert {"noise_scales", "episode_seeds", "command", "machine", "policies"} <= set(result)
+    assert result["noise_scales"] == [0.0, 0.2] and result["episode_seeds"] == [1000, 1001, 1002]
+    assert "--noise_scales=[0,0.2]" in result["command"] and result["machine"]["cpu_count"]
+    assert set(result["policies"]) == {"latentfb", "mdn"}
+    for name, p in result["policies"].items():
+        assert {"success", "ci_low", "ci_high", "auc", "n_episodes", "path"} <= set(p)
+        assert p["n_episodes"] == 3 and p["path"] == str(checkpoints[name])
+        assert all(lo <= s <= hi for s, lo, hi in zip(p["success"], p["ci_low"], p["ci_high"], strict=True))
+        assert len(p["success"]) == 2 and 0 <= p["auc"] <= 1
+    table = (out / "robustness.md").read_text()
+    assert (
+        "| policy | σ=0 | σ=0.2 | AUC |" in table
+        and "| latentfb (n=3) |" in table
+        and "latentfb-robustness" in table
+    )
+    assert (out / "robustness.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.slow
+def test_same_episode_seeds_at_every_scale(checkpoints, monkeypatch):
+    calls = []
+    real_rollout = robustness.rollout
+
+    def recording_rollout(**kwargs):
+        noise = kwargs["env_preprocessor"].steps[-1]
+        assert isinstance(noise, ObservationNoiseStep)
+        calls.append((noise.scale, list(kwargs["seeds"])))
+        return real_rollout(**kwargs)
+
+    monkeypatch.setattr(robustness, "rollout", recording_rollout)
+    scales = [0.0, 0.1, 0.3]
+    result = evaluate_robustness(
+        [checkpoints["latentfb"]],
+        FetchPushEnvConfig(),
+        scales,
+        n_episodes=3,
+        batch_size=2,
+        seed=7,
+        progress=False,
+    )
+    padded = [[7, 8], [9, 10]]  # the last batch is padded with seed 10, whose episode is discarded
+    assert calls == [(s, seeds) for s in scales for seeds in padded]
+    assert result["episode_seeds"] == [7, 8, 9]
+    assert [len(x) for x in result["policies"]["latentfb"]["episode_success"]] == [3, 3, 3]
+
+
+def actions_of(monkeypatch, module, run) -> list[torch.Tensor]:
+    """The action tensors of every rollout() call that `run()` makes through `module.rollout`."""
+    actions, real_rollout = [], lerobot_eval.rollout
+
+    def recording_rollout(**kwargs):
+        data = real_rollout(**kwargs)
+        actions.append(data[ACTION])
+        return data
+
+    monkeypatch.setattr(module, "rollout", recording_rollout)
+    run()
+    monkeypatch.undo()
+    return actions
+
+
+@pytest.mark.slow
+def test_control_arm_is_exactly_lerobot_eval(checkpoints, monkeypatch):
+    env_cfg, ckpt = FetchPushEnvConfig(), checkpoints["mdn"]
+
+    def lerobot_eval_run():
+        cfg = PreTrainedConfig.from_pretrained(ckpt)
+        cfg.pretrained_path = ckpt
+        policy = make_policy(cfg=cfg, env_cfg=env_cfg)
+        pre, post = make_pre_post_processors(cfg, pretrained_path=str(ckpt))
+        env_pre, env_post = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=cfg)
+        env = make_env(env_cfg, n_envs=2)["fetch_push"][0]
+        set_seed(1000)  # as eval_main does
+        lerobot_eval.eval_policy(env, policy, env_pre, env_post, pre, post, n_episodes=4, start_seed=1000)
+        env.close()
+
+    def ours(scale: float):
+        return lambda: evaluate_robustness(
+            [ckpt], env_cfg, [scale], n_episodes=4, batch_size=2, progress=False
+        )
+
+    reference = actions_of(monkeypatch, lerobot_eval, lerobot_eval_run)
+    control = actions_of(monkeypatch, robustness, ours(0.0))
+    noisy = actions_of(monkeypatch, robustness, ours(0.2))
+    assert len(reference) == len(control) == 2
+    assert all(torch.equal(a, b) for a, b in zip(reference, control, strict=True))
+    assert not any(torch.allclose(a, b) for a, b in zip(reference, noisy, strict=True))
+
+
+@pytest.mark.slow
+def test_checkpoint_without_state_stats_is_an_error(checkpoints, tmp_path):
+    ckpt = Path(shutil.copytree(checkpoints["latentfb"], tmp_path / "no_stats"))
+    for state_file in ckpt.glob("policy_preprocessor_step_*_normalizer_processor.safetensors"):
+        kept = {k: v for k, v in load_file(state_file).items() if not k.startswith(OBS_STATE)}
+        save_file(kept, state_file)
+    with pytest.raises(LatentFBError, match="normaliser stats\\['observation.state'\\]"):
+        evaluate_robustness([ckpt], FetchPushEnvConfig(), [0.0, 0.1], n_episodes=2, progress=False)
+
+
+@pytest.mark.slow
+def test_policy_env_mismatch_names_the_keys(checkpoints):
+    # use_gripper gives the env a 4-d action; the policy was trained on 3-d actions.
+    with pytest.raises(LatentFBError, match="features \\['action'\\]"):
+        evaluate_robustness([checkpoints["mdn"]], FetchPushEnvConfig(use_gripper=True), [0.0], progress=False)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("scales", "message"),
+    [("[0,-0.1]", "noise_scales[1]: expected a finite number ≥ 0"), ("[0,abc]", "Couldn't parse 'abc'")],
+)
+def test_cli_rejects_bad_scales(checkpoints, tmp_path, scales, message):
+    proc = run_cli(
+        f"--policy_paths=[{checkpoints['mdn']}]",
+        "--env.type=fetch_push",
+        f"--noise_scales={scales}",
+        f"--output_dir={tmp_path}",
+    )
+    assert proc.returncode != 0 and message in proc.stderr
+    assert not (tmp_path / "robustness.json").exists()
+
+
+def test_feature_check_names_missing_and_misshaped_keys():
+    act = PreTrainedConfig.get_choice_class("act")(
+        input_features={
+            OBS_STATE: PolicyFeature(FeatureType.STATE, (28,)),
+            OBS_ENV_STATE: PolicyFeature(FeatureType.ENV, (16,)),
+        },
+        output_features={ACTION: PolicyFeature(FeatureType.ACTION, (4,))},
+    )
+    with pytest.raises(LatentFBError, match="'act' features \\['action', 'observation.environment_state'\\]"):
+        check_features("act", act, FetchPushEnvConfig())
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "key"),
+    [
+        ({"noise_scales": [0.1, 0.0]}, "noise_scales"),
+        ({"noise_scales": [0.0, "abc"]}, "noise_scales\\[1\\]"),
+        ({"noise_scales": [0.0, -1.0]}, "noise_scales\\[1\\]"),
+        ({"noise_scales": [0.0], "plant_noise_scale": -0.5}, "plant_noise_scale"),
+        ({"noise_scales": [0.0], "n_episodes": 0}, "n_episodes"),
+        ({"noise_scales": [0.0], "policy_names": ["a", "b"]}, "policy_names"),
+    ],
+)
+def test_bad_arguments_fail_before_any_loading(kwargs, key):
+    with pytest.raises(LatentFBError, match=key):
+        evaluate_robustness(["/nonexistent/pretrained_model"], FetchPushEnvConfig(), **kwargs)
+
+
+def test_seed_batches_pad_the_last_batch():
+    assert seed_batches([5, 6, 7], 2) == [([5, 6], 2), ([7, 8], 1)]
+    assert seed_batches([5, 6], 2) == [([5, 6], 2)]
+
+
+def test_success_counts_up_to_the_first_done_only():
+    done = torch.tensor([[0, 1, 1, 1], [0, 0, 0, 1], [0, 0, 1, 1]]).bool()
+    success = torch.tensor([[0, 1, 0, 0], [0, 0, 0, 0], [0, 0, 0, 1]]).bool()  # row 2: only after its done
+    assert episode_successes(success, done) == [True, False, False]
