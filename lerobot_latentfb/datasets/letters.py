@@ -1,0 +1,142 @@
+"""Synthetic single-stroke letters: an offline stand-in for the robot writing task (§IV-E).
+
+Each letter is a pen stroke through per-letter waypoints, written by a switching goal-directed
+controller like the one the paper's model should discover: pen down at the start point, one
+proportional segment u = k (w_i − x) (clipped to a top speed) per waypoint w_i, pen up, then stop.
+State = pen position (x, y, z) with z the pen height (PEN_DOWN on the paper, PEN_UP lifted); action =
+the displacement to the next state; task = the letter. Every sample varies in size, aspect, slant,
+waypoints, gain and action noise. As in the Character Trajectories data, strokes start at (0, 0).
+"""
+
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+import numpy as np
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from tqdm import tqdm
+
+from lerobot_latentfb.datasets.writer import write_episodes
+from lerobot_latentfb.errors import LatentFBError
+
+# The 20 single-stroke letters of the UCI Character Trajectories set; x-height 1, ascenders to 2,
+# descenders to −1. Retraced stems (h, m, n, ...) go down and back up the same line, as one stroke.
+WAYPOINTS: dict[str, list[tuple[float, float]]] = {
+    "a": [(0.8, 0.8), (0.4, 1.0), (0.0, 0.6), (0.1, 0.1), (0.5, 0.0), (0.8, 0.4), (0.8, 1.0), (0.8, 0.0)],
+    "b": [(0.0, 2.0), (0.0, 0.0), (0.0, 0.6), (0.4, 1.0), (0.9, 0.6), (0.8, 0.1), (0.4, 0.0), (0.0, 0.2)],
+    "c": [(0.9, 0.8), (0.5, 1.0), (0.1, 0.7), (0.1, 0.3), (0.5, 0.0), (0.9, 0.2)],
+    "d": [(0.9, 0.8), (0.5, 1.0), (0.1, 0.6), (0.2, 0.1), (0.6, 0.0), (0.9, 0.4), (0.9, 2.0), (0.9, 0.0)],
+    "e": [(0.1, 0.5), (0.9, 0.5), (0.8, 0.9), (0.4, 1.0), (0.1, 0.6), (0.2, 0.1), (0.6, 0.0), (0.9, 0.2)],
+    "g": [(0.9, 0.8), (0.5, 1.0), (0.1, 0.6), (0.3, 0.2), (0.7, 0.3), (0.9, 1.0), (0.9, -0.6), (0.5, -1.0),
+          (0.1, -0.7)],
+    "h": [(0.0, 2.0), (0.0, 0.0), (0.0, 0.7), (0.4, 1.0), (0.8, 0.8), (0.9, 0.0)],
+    "l": [(0.3, 2.0), (0.2, 0.2), (0.4, 0.0), (0.6, 0.1)],
+    "m": [(0.0, 1.0), (0.0, 0.0), (0.0, 0.8), (0.3, 1.0), (0.5, 0.8), (0.5, 0.0), (0.5, 0.8), (0.8, 1.0),
+          (1.0, 0.8), (1.0, 0.0)],
+    "n": [(0.0, 1.0), (0.0, 0.0), (0.0, 0.7), (0.4, 1.0), (0.8, 0.8), (0.9, 0.0)],
+    "o": [(0.5, 1.0), (0.1, 0.7), (0.1, 0.3), (0.5, 0.0), (0.9, 0.3), (0.9, 0.7), (0.5, 1.0)],
+    "p": [(0.0, 1.0), (0.0, -1.0), (0.0, 0.6), (0.4, 1.0), (0.9, 0.7), (0.8, 0.1), (0.4, 0.0), (0.0, 0.2)],
+    "q": [(0.9, 0.8), (0.5, 1.0), (0.1, 0.6), (0.2, 0.1), (0.6, 0.0), (0.9, 0.4), (0.9, 1.0), (0.9, -1.0),
+          (1.1, -0.8)],
+    "r": [(0.0, 1.0), (0.0, 0.0), (0.0, 0.7), (0.4, 1.0), (0.8, 0.9)],
+    "s": [(0.9, 0.9), (0.5, 1.0), (0.1, 0.8), (0.2, 0.55), (0.8, 0.45), (0.9, 0.2), (0.5, 0.0), (0.1, 0.1)],
+    "u": [(0.0, 1.0), (0.0, 0.2), (0.3, 0.0), (0.7, 0.1), (1.0, 0.5), (1.0, 1.0), (1.0, 0.0)],
+    "v": [(0.0, 1.0), (0.5, 0.0), (1.0, 1.0)],
+    "w": [(0.0, 1.0), (0.25, 0.0), (0.5, 0.7), (0.75, 0.0), (1.0, 1.0)],
+    "y": [(0.0, 1.0), (0.45, 0.1), (1.0, 1.0), (0.4, -0.6), (0.1, -1.0)],
+    "z": [(0.0, 1.0), (1.0, 1.0), (0.0, 0.0), (1.0, 0.0)],
+}  # fmt: skip
+
+PEN_DOWN, PEN_UP = 0.0, 0.3  # pen heights z: on the paper, lifted
+GAIN = 0.4  # fraction of the distance to the current waypoint covered per step
+MAX_STEP = 0.12  # top pen speed (units per step)
+TOLERANCE = 0.05  # switch to the next waypoint when this close
+HOLD_STEPS = 5  # zero-displacement steps at the end: the "stop" skill
+MAX_SEGMENT_STEPS = 100  # safety cap per waypoint
+FPS = 20
+
+
+def check_letters(letters: Sequence[str] | None) -> list[str]:
+    """The letters to generate (all 20 by default); an unknown letter raises a LatentFBError."""
+    letters = list(WAYPOINTS) if letters is None else list(letters)
+    unknown = [c for c in letters if c not in WAYPOINTS]
+    if not letters or unknown:
+        raise LatentFBError(
+            "letters",
+            f"a non-empty list of single-stroke letters from {''.join(WAYPOINTS)}",
+            f"unknown {unknown}" if unknown else "an empty list",
+            "pick letters the generator knows, e.g. --letters='[a,o,z]'",
+        )
+    return letters
+
+
+def sample_waypoints(letter: str, rng: np.random.Generator) -> np.ndarray:
+    """The letter's waypoints (K, 2) with random size, aspect, slant and jitter, shifted to start at 0."""
+    points = np.array(WAYPOINTS[letter])
+    size = rng.uniform(0.85, 1.15)
+    aspect = rng.uniform(0.85, 1.15)
+    slant = rng.uniform(-0.15, 0.15)
+    points = points + 0.02 * rng.standard_normal(points.shape)
+    points = size * np.stack([aspect * points[:, 0] + slant * points[:, 1], points[:, 1]], axis=1)
+    return points - points[0]
+
+
+def write_stroke(
+    targets: np.ndarray, rng: np.random.Generator, action_noise: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Drive the pen from (0, 0, PEN_UP) through `targets` (K, 3), then hold still: states, actions (T, 3)."""
+    gain = GAIN * rng.uniform(0.8, 1.2)
+    x = np.array([0.0, 0.0, PEN_UP])
+    states, actions = [], []
+    for target in targets:
+        for _ in range(MAX_SEGMENT_STEPS):
+            if np.linalg.norm(target - x) < TOLERANCE:
+                break
+            u = gain * (target - x)
+            u *= min(1.0, MAX_STEP / np.linalg.norm(u))
+            u += action_noise * rng.standard_normal(3)
+            states.append(x.copy())
+            actions.append(u)
+            x = x + u
+    for _ in range(HOLD_STEPS):
+        states.append(x.copy())
+        actions.append(np.zeros(3))
+    return np.array(states), np.array(actions)
+
+
+def letter_episode(
+    letter: str, rng: np.random.Generator, action_noise: float = 0.002
+) -> tuple[np.ndarray, np.ndarray]:
+    """One sample of `letter`: pen down at (0, 0), the stroke on the paper, pen up, stop."""
+    check_letters([letter])
+    xy = sample_waypoints(letter, rng)
+    stroke = np.concatenate([xy, np.full((len(xy), 1), PEN_DOWN)], axis=1)
+    lift = np.array([[*xy[-1], PEN_UP]])
+    return write_stroke(np.concatenate([stroke, lift]), rng, action_noise)
+
+
+def episodes(
+    letters: Sequence[str] | None = None, n_per_letter: int = 10, seed: int = 0
+) -> Iterator[tuple[np.ndarray, np.ndarray, str]]:
+    """(states, actions, letter) for `datasets.writer.write_episodes`, letters interleaved."""
+    letters = check_letters(letters)
+    if n_per_letter < 1:
+        raise LatentFBError("n_per_letter", "an integer ≥ 1", repr(n_per_letter), "pass e.g. 10")
+    rng = np.random.default_rng(seed)
+    for _ in range(n_per_letter):
+        for letter in letters:
+            yield (*letter_episode(letter, rng), letter)
+
+
+def write_letters_dataset(
+    root: str | Path,
+    repo_id: str = "local/letters",
+    letters: Sequence[str] | None = None,
+    n_per_letter: int = 10,
+    seed: int = 0,
+    fps: int = FPS,
+    progress: bool = True,
+) -> LeRobotDataset:
+    """A LeRobotDataset of synthetic letters at `root` (which must not exist yet)."""
+    total = len(check_letters(letters)) * n_per_letter
+    stream = tqdm(episodes(letters, n_per_letter, seed), "writing letters", total, disable=not progress)
+    return write_episodes(root, repo_id, fps, stream)
