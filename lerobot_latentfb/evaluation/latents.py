@@ -1,0 +1,172 @@
+"""Run a saved skill policy over a LeRobotDataset: per episode, latent states z_t and active skills c_t.
+
+Shared by `latentfb-skills` and `latentfb-stability`. Skills come from the posterior q(δ|z,u) (the
+segmentation of a demonstration, §III-B.3) or the prior p(δ|z) (what Algorithm 1 would execute).
+"""
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from lerobot.configs import PreTrainedConfig
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.policies.factory import make_pre_post_processors
+from lerobot.processor import PolicyProcessorPipeline
+from lerobot.utils.constants import ACTION
+from tqdm import tqdm
+
+from lerobot_latentfb.configuration_latentfb import LatentFBConfig
+from lerobot_latentfb.errors import LatentFBError
+from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
+
+SOURCES = ("posterior", "prior")
+CONFIG_FILE = "config.json"
+LAST_CHECKPOINT = Path("checkpoints/last/pretrained_model")  # inside a lerobot-train output_dir
+
+
+@dataclass
+class Checkpoint:
+    path: Path
+    policy: LatentFBPolicy
+    preprocessor: PolicyProcessorPipeline
+
+
+@dataclass
+class EpisodeLatents:
+    """One episode as the policy sees it."""
+
+    episode_index: int
+    task: str
+    states: np.ndarray  # (T, D) raw observation vector (the policy's state keys, concatenated)
+    actions: np.ndarray  # (T, A) normalised actions: the units the gains K_c act in
+    z: np.ndarray  # (T, S) latent states (encoder mean unless the policy samples latents)
+    skills: np.ndarray  # (T,) active skill per step (argmax of the chosen source)
+
+
+def check_source(source: str) -> str:
+    if source not in SOURCES:
+        raise LatentFBError(
+            "source", f"one of {SOURCES}", repr(source), "pass --source=posterior (demos) or --source=prior"
+        )
+    return source
+
+
+def load_checkpoint(path: str | Path, device: str | None = None) -> Checkpoint:
+    """A latentfb skill policy (not `bc`) and its saved preprocessor from a `pretrained_model` folder or
+    a lerobot-train output_dir (its last checkpoint)."""
+    path = Path(path)
+    resolved = next((p for p in (path, path / LAST_CHECKPOINT) if (p / CONFIG_FILE).is_file()), None)
+    if resolved is None:
+        raise LatentFBError(
+            "policy.path",
+            f"a pretrained_model folder with {CONFIG_FILE}",
+            f"{path} (no {CONFIG_FILE} there or under {LAST_CHECKPOINT})",
+            "pass <train output_dir>/checkpoints/<step>/pretrained_model",
+        )
+    config = PreTrainedConfig.from_pretrained(resolved)
+    if not isinstance(config, LatentFBConfig) or not config.has_skills:
+        found = f"head {config.head!r}" if isinstance(config, LatentFBConfig) else f"type {config.type!r}"
+        raise LatentFBError(
+            "policy.path",
+            "a latentfb checkpoint with a skill head (latentfb, mdn_fb, mdn)",
+            found,
+            "skills exist only for skill heads; train with --policy.head=latentfb",
+        )
+    if device is not None:
+        config.device = device
+    policy = LatentFBPolicy.from_pretrained(resolved, config=config)
+    policy.eval()
+    preprocessor, _ = make_pre_post_processors(
+        config,
+        pretrained_path=str(resolved),
+        preprocessor_overrides={"device_processor": {"device": str(config.device)}},
+    )
+    return Checkpoint(resolved, policy, preprocessor)
+
+
+def load_dataset(repo_id: str, root: str | Path | None, episodes: list[int] | None) -> LeRobotDataset:
+    try:
+        return LeRobotDataset(repo_id, root=root, episodes=episodes)
+    except (FileNotFoundError, ValueError) as err:
+        raise LatentFBError(
+            "dataset", "a local LeRobotDataset", f"{repo_id} at {root}: {err}", "check --dataset.repo_id/root"
+        ) from None
+
+
+def check_features(config: LatentFBConfig, dataset: LeRobotDataset) -> None:
+    """The dataset has the policy's inputs and action with the same shapes."""
+    wanted = {k: tuple(config.input_features[k].shape) for k in config.state_keys}
+    wanted[ACTION] = (config.action_dim,)
+    found = {k: tuple(dataset.features[k]["shape"]) for k in wanted if k in dataset.features}
+    if found != wanted:
+        raise LatentFBError(
+            "dataset.features",
+            f"the policy's features {wanted}",
+            f"{found} (dataset keys {sorted(dataset.features)})",
+            "analyse the policy on the kind of dataset it was trained on",
+        )
+
+
+def encode_episodes(
+    checkpoint: Checkpoint,
+    dataset: LeRobotDataset,
+    source: str = "posterior",
+    batch_size: int = 1024,
+    progress: bool = True,
+) -> list[EpisodeLatents]:
+    """Preprocess every frame with the checkpoint's own normaliser and infer z and the skill."""
+    source = check_source(source)
+    policy, config = checkpoint.policy, checkpoint.policy.config
+    check_features(config, dataset)
+    hf = dataset.hf_dataset.with_format("numpy")
+    columns = {key: np.stack(hf[key]).astype(np.float32) for key in [*config.state_keys, ACTION]}
+    episode_index = np.asarray(hf["episode_index"])
+    order = np.lexsort((np.asarray(hf["frame_index"]), episode_index))
+    columns = {key: value[order] for key, value in columns.items()}
+    episode_index, task_index = episode_index[order], np.asarray(hf["task_index"])[order]
+
+    z, skills, actions = [], [], []
+    starts = range(0, len(episode_index), batch_size)
+    for start in tqdm(starts, desc=f"inferring skills ({source})", disable=not progress):
+        batch = {key: torch.from_numpy(value[start : start + batch_size]) for key, value in columns.items()}
+        batch = checkpoint.preprocessor(batch)
+        inference = policy.infer_skills(batch, use_actions=source == "posterior")
+        z.append(inference.z.cpu().numpy())
+        skills.append(inference.skill.cpu().numpy())
+        actions.append(batch[ACTION].cpu().numpy())
+    z, skills, actions = np.concatenate(z), np.concatenate(skills), np.concatenate(actions)
+
+    tasks = {
+        int(i): str(t)
+        for t, i in zip(dataset.meta.tasks.index, dataset.meta.tasks["task_index"], strict=True)
+    }
+    states = np.concatenate([columns[k] for k in config.state_keys], axis=1)
+    episodes = []
+    for e in np.unique(episode_index):
+        rows = np.flatnonzero(episode_index == e)
+        episodes.append(
+            EpisodeLatents(
+                episode_index=int(e),
+                task=tasks[int(task_index[rows[0]])],
+                states=states[rows],
+                actions=actions[rows],
+                z=z[rows],
+                skills=skills[rows].astype(np.int64),
+            )
+        )
+    return episodes
+
+
+def state_names(config: LatentFBConfig, dataset: LeRobotDataset) -> list[str]:
+    """Per-dimension names of the concatenated observation vector (dataset names, else key_i)."""
+    names = []
+    for key in config.state_keys:
+        feature = dataset.features[key]
+        given = feature.get("names")
+        names += (
+            list(given)
+            if isinstance(given, list) and len(given) == feature["shape"][0]
+            else [f"{key}_{i}" for i in range(feature["shape"][0])]
+        )
+    return names
