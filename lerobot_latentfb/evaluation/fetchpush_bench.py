@@ -1,0 +1,188 @@
+"""The paper's FetchPush experiments (§IV-D, Tables IV–VI, Fig. 5) as one reproducible pipeline.
+
+collect expert demos → train every variant with `lerobot-train` (subprocess, the user's code path) →
+evaluate all of them with `evaluate_robustness` on the same episode seeds at every noise scale →
+aggregate mean ± std over training seeds → RESULTS.md + PNGs.
+"""
+
+import json
+import os
+import shlex
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
+from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
+from lerobot_latentfb.evaluation.robustness import evaluate_robustness, machine_info
+
+
+@dataclass(frozen=True)
+class Run:
+    """One trained model: a head, its number of skills, a data fraction and a training seed."""
+
+    head: str
+    n_skills: int
+    fraction: float
+    seed: int
+
+    @property
+    def name(self) -> str:
+        return f"{self.head}_C{self.n_skills}_f{int(self.fraction * 100)}_s{self.seed}"
+
+
+@dataclass
+class Preset:
+    """Sizes of one benchmark run (`demo`, `quick`, `full`)."""
+
+    n_demos: int  # expert episodes collected (training seeds 0 … n_demos − 1)
+    skills_grid: tuple[int, ...]  # (a) number of skills for mdn and latentfb
+    fractions: tuple[float, ...]  # (b) training-set fractions for bc, mdn(10), latentfb(20)
+    seeds: tuple[int, ...]  # training seeds (the paper: 5 models per setting)
+    steps: int  # lerobot-train steps per model
+    batch_size: int
+    lr: float
+    noise_scales: tuple[float, ...]
+    n_eval_episodes: int  # per scale; the same seeds for every model and scale
+    experiments: tuple[str, ...] = ("skills", "fractions", "ablation")
+
+
+PAPER_SCALES = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)
+PRESETS = {
+    "demo": Preset(200, (), (), (0,), 2000, 256, 1e-3, (0.0, 0.1, 0.2, 0.3), 20, ("demo",)),
+    "quick": Preset(500, (10, 20), (0.25, 1.0), (0,), 3000, 256, 1e-3, (0.0, 0.1, 0.2, 0.3), 30),
+    "full": Preset(2000, (5, 10, 20, 100), (0.25, 0.5, 0.75, 1.0), (0, 1, 2, 3, 4), 20000, 256, 1e-3,
+                   PAPER_SCALES, 100),
+}  # fmt: skip
+EVAL_SEED = 100_000  # evaluation episodes never share a seed with a training demo
+
+
+def plan(preset: Preset) -> dict[str, list[Run]]:
+    """Which runs each experiment needs; identical runs are shared between experiments."""
+    runs: dict[str, list[Run]] = {}
+    for seed in preset.seeds:
+        if "demo" in preset.experiments:
+            runs.setdefault("demo", []).extend([Run("latentfb", 20, 1.0, seed), Run("mdn", 10, 1.0, seed)])
+        if "skills" in preset.experiments:
+            runs.setdefault("skills", []).extend(
+                Run(head, c, 1.0, seed) for head in ("mdn", "latentfb") for c in preset.skills_grid
+            )
+        if "fractions" in preset.experiments:
+            variants = (("bc", 1), ("mdn", 10), ("latentfb", 20))
+            runs.setdefault("fractions", []).extend(
+                Run(head, c, f, seed) for f in preset.fractions for head, c in variants
+            )
+        if "ablation" in preset.experiments:
+            runs.setdefault("ablation", []).extend(
+                Run(h, 20, 1.0, seed) for h in ("mdn", "mdn_fb", "latentfb")
+            )
+    return runs
+
+
+def collect(root: Path, n_demos: int) -> int:
+    """Expert demos into `root` (kept if it already exists); returns the number of episodes."""
+    if not (root / "meta" / "info.json").is_file():
+        env_cfg = FetchPushEnvConfig()
+        episodes = [e for e in collect_episodes(env_cfg, n_demos, seed=0) if e.success]
+        write_dataset(episodes, env_cfg, "local/fetch_push", root)
+    return json.loads((root / "meta" / "info.json").read_text())["total_episodes"]
+
+
+def train(run: Run, preset: Preset, data_root: Path, n_episodes: int, out: Path) -> Path:
+    """`lerobot-train` one model (skipped when its checkpoint exists); returns the pretrained_model dir."""
+    ckpt = out / "checkpoints" / "last" / "pretrained_model"
+    if (ckpt / "model.safetensors").is_file():
+        return ckpt
+    episodes = list(range(max(1, round(run.fraction * n_episodes))))
+    cmd = [
+        str(Path(sys.executable).with_name("lerobot-train")), "--policy.type=latentfb",
+        f"--policy.head={run.head}", f"--policy.n_skills={run.n_skills}", f"--policy.optimizer_lr={preset.lr}",
+        "--policy.device=cpu", "--dataset.repo_id=local/fetch_push", f"--dataset.root={data_root}",
+        f"--dataset.episodes=[{','.join(map(str, episodes))}]", f"--steps={preset.steps}",
+        f"--batch_size={preset.batch_size}", f"--save_freq={preset.steps}", f"--log_freq={preset.steps // 4}",
+        f"--seed={run.seed}", "--num_workers=0", "--wandb.enable=false", f"--output_dir={out}",
+    ]  # fmt: skip
+    log = out.with_suffix(".log")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with log.open("w") as f:
+        result = subprocess.run(
+            cmd, stdout=f, stderr=subprocess.STDOUT, env={**os.environ, "HF_HUB_OFFLINE": "1"}
+        )
+    if result.returncode != 0:
+        raise RuntimeError(f"lerobot-train failed for {run.name}; see {log}")
+    return ckpt
+
+
+def mean_std(values: list[float]) -> tuple[float, float]:
+    return float(np.mean(values)), float(np.std(values))
+
+
+def aggregate(runs: list[Run], per_run: dict[str, dict[str, Any]], key) -> dict[Any, dict[str, Any]]:
+    """Group runs by `key(run)` and give mean ± std over training seeds of success@0 and AUC."""
+    groups: dict[Any, list[Run]] = {}
+    for run in runs:
+        groups.setdefault(key(run), []).append(run)
+    table = {}
+    for group, members in groups.items():
+        res = [per_run[r.name] for r in members]
+        table[group] = {
+            "success0": mean_std([r["success"][0] for r in res]),
+            "auc": mean_std([r["auc"] for r in res]),
+            "curve": np.mean([r["success"] for r in res], axis=0).tolist(),
+            "n_models": len(members),
+        }
+    return table
+
+
+def run_benchmark(preset_name: str, output_dir: Path, work_dir: Path, command: str) -> dict[str, Any]:
+    """Everything: collect, train, evaluate, aggregate; writes results.json into `output_dir`."""
+    preset = PRESETS[preset_name]
+    start = time.time()
+    data_root = work_dir / "data" / f"fetch_push_{preset.n_demos}"
+    n_episodes = collect(data_root, preset.n_demos)
+    experiments = plan(preset)
+    unique = sorted({r for runs in experiments.values() for r in runs}, key=lambda r: r.name)
+    ckpts = {}
+    for run in tqdm(unique, desc="training (lerobot-train)"):
+        ckpts[run.name] = train(run, preset, data_root, n_episodes, work_dir / "train" / run.name)
+    train_seconds = time.time() - start
+    robustness = evaluate_robustness(
+        [ckpts[r.name] for r in unique], FetchPushEnvConfig(render_mode=None), list(preset.noise_scales),
+        policy_names=[r.name for r in unique], n_episodes=preset.n_eval_episodes, seed=EVAL_SEED,
+        batch_size=10, device="cpu", command=command,
+    )  # fmt: skip
+    per_run = robustness["policies"]
+    label = {"skills": lambda r: (r.head, r.n_skills), "fractions": lambda r: (r.head, r.fraction),
+             "ablation": lambda r: r.head, "demo": lambda r: r.head}  # fmt: skip
+    tables = {exp: aggregate(runs, per_run, label[exp]) for exp, runs in experiments.items()}
+    result = {
+        "preset": preset_name, "preset_config": asdict(preset), "command": command,
+        "machine": machine_info(), "commit": _commit(), "n_train_episodes": n_episodes,
+        "train_seconds": train_seconds, "wall_seconds": time.time() - start,
+        "noise_scales": list(preset.noise_scales), "episode_seeds": robustness["episode_seeds"],
+        "runs": {r.name: {**asdict(r), **{k: per_run[r.name][k] for k in ("success", "ci_low", "ci_high", "auc")}}
+                 for r in unique},
+        "tables": {exp: {_key(k): v for k, v in t.items()} for exp, t in tables.items()},
+    }  # fmt: skip
+    output_dir.mkdir(parents=True, exist_ok=True)
+    (output_dir / "results.json").write_text(json.dumps(result, indent=2))
+    return result
+
+
+def _key(group: Any) -> str:
+    return "/".join(str(g) for g in group) if isinstance(group, tuple) else str(group)
+
+
+def _commit() -> str:
+    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    return out.stdout.strip() or "unknown"
+
+
+def shell_command() -> str:
+    return shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]])

@@ -1,0 +1,132 @@
+"""RESULTS.md and PNGs of the FetchPush benchmark, from its results.json (written by fetchpush_bench)."""
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+NAMES = {"bc": "BC", "mdn": "MDN", "mdn_fb": "MDN+FB", "latentfb": "LatentFB (MDN+FB+SW)"}
+
+
+def pct(mean_std: list[float]) -> str:
+    return f"{100 * mean_std[0]:.1f} ± {100 * mean_std[1]:.1f}"
+
+
+def cell(table: dict[str, Any], key: str) -> str:
+    row = table.get(key)
+    return f"{pct(row['success0'])} / {pct(row['auc'])}" if row else "—"
+
+
+def grid_table(table: dict[str, Any], rows: list[tuple[str, str]], cols: list[Any], col_name) -> list[str]:
+    lines = ["| model | " + " | ".join(col_name(c) for c in cols) + " |", "|---" * (len(cols) + 1) + "|"]
+    for label, prefix in rows:
+        lines.append(f"| {label} | " + " | ".join(cell(table, f"{prefix}/{c}") for c in cols) + " |")
+    return lines
+
+
+def targets(result: dict[str, Any]) -> list[str]:
+    """The issue's targets, checked on whatever experiments this preset ran."""
+    t = result["tables"]
+    lines = []
+    full = t.get("fractions", {})
+    lfb, mdn, bc = full.get("latentfb/1.0"), full.get("mdn/1.0"), full.get("bc/1.0")
+    if lfb is None and "demo" in t:
+        lfb, mdn = t["demo"].get("latentfb"), t["demo"].get("mdn")
+    if lfb:
+        s0 = lfb["success0"][0]
+        lines.append(
+            f"- LatentFB(20) success at σ=0 ≥ 95%: {100 * s0:.1f}% → {'met' if s0 >= 0.95 else 'NOT met'}"
+        )
+    for name, other in (("MDN(10)", mdn), ("BC", bc)):
+        if lfb and other:
+            gap = 100 * (lfb["auc"][0] - other["auc"][0])
+            lines.append(
+                f"- AUC LatentFB(20) − {name} ≥ +8 points: {gap:+.1f} → {'met' if gap >= 8 else 'NOT met'}"
+            )
+    lfb25, mdn25 = full.get("latentfb/0.25"), full.get("mdn/0.25")
+    if lfb25 and mdn25:
+        gap = 100 * (lfb25["auc"][0] - mdn25["auc"][0])
+        lines.append(
+            f"- 25% data, AUC LatentFB − MDN ≥ +10 points: {gap:+.1f} → {'met' if gap >= 10 else 'NOT met'}"
+        )
+    return lines
+
+
+def plot_curves(result: dict[str, Any], rows: dict[str, str], path: Path, title: str) -> None:
+    """Mean success vs noise scale (mean over training seeds) with the pooled Wilson band of seed 0."""
+    scales = result["noise_scales"]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for label, run_prefix in rows.items():
+        runs = [r for name, r in result["runs"].items() if name.startswith(run_prefix)]
+        if not runs:
+            continue
+        mean = [sum(r["success"][i] for r in runs) / len(runs) for i in range(len(scales))]
+        (line,) = ax.plot(scales, [100 * m for m in mean], marker="o", label=label)
+        ax.fill_between(scales, [100 * v for v in runs[0]["ci_low"]], [100 * v for v in runs[0]["ci_high"]],
+                        color=line.get_color(), alpha=0.15)  # fmt: skip
+    ax.set(xlabel="observation noise scale σ (× training-data std)", ylabel="success rate (%)", title=title)
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def write_results(result: dict[str, Any], output_dir: Path) -> Path:
+    t, p = result["tables"], result["preset_config"]
+    m = result["machine"]
+    lines = [
+        f"# FetchPush benchmark ({result['preset']} preset)",
+        "",
+        f"- command: `{result['command']}`",
+        f"- commit: {result['commit']}; wall time: {result['wall_seconds'] / 60:.1f} min "
+        f"(training {result['train_seconds'] / 60:.1f} min)",
+        f"- machine: {m}",
+        f"- data: {result['n_train_episodes']} scripted-expert demos (seeds 0…); evaluation: "
+        f"{p['n_eval_episodes']} episodes per scale on seeds {result['episode_seeds'][0]}…"
+        f"{result['episode_seeds'][-1]}, the same for every model and scale",
+        f"- training: lerobot-train, {p['steps']} steps, batch {p['batch_size']}, Adam lr {p['lr']}, "
+        f"training seeds {list(p['seeds'])}; S=16, hidden 256×256, 10 z-samples (latentfb)",
+        "- cells: success at σ=0 / robustness AUC over σ ∈ "
+        f"{result['noise_scales']}, in %, mean ± std over training seeds",
+        "",
+    ]
+    if "demo" in t:
+        lines += ["## LatentFB(20) vs MDN(10)", "", "| model | success σ=0 | AUC |", "|---|---|---|"]
+        for head, label in (("latentfb", "LatentFB(20)"), ("mdn", "MDN(10)")):
+            lines.append(f"| {label} | {pct(t['demo'][head]['success0'])} | {pct(t['demo'][head]['auc'])} |")
+        lines.append("")
+        plot_curves(result, {"LatentFB(20)": "latentfb_C20", "MDN(10)": "mdn_C10"}, output_dir / "robustness.png",
+                    "FetchPush: success vs observation noise")  # fmt: skip
+    if "skills" in t:
+        lines += ["## (a) by number of skills (paper Table IV a)", ""]
+        lines += grid_table(t["skills"], [("MDN", "mdn"), ("LatentFB", "latentfb")], p["skills_grid"], str)
+        lines.append("")
+    if "fractions" in t:
+        lines += ["## (b) by training-set fraction (paper Table IV b)", ""]
+        rows = [("BC", "bc"), ("MDN(10)", "mdn"), ("LatentFB(20)", "latentfb")]
+        lines += grid_table(t["fractions"], rows, p["fractions"], lambda f: f"{int(100 * f)}%")
+        lines.append("")
+        plot_curves(result, {"BC": "bc_C1_f100", "MDN(10)": "mdn_C10_f100", "LatentFB(20)": "latentfb_C20_f100"},
+                    output_dir / "robustness.png", "FetchPush, 100% data: success vs observation noise")  # fmt: skip
+    if "ablation" in t:
+        lines += [
+            "## (c) ablation at 20 skills (paper Table VI)",
+            "",
+            "| model | success σ=0 | AUC |",
+            "|---|---|---|",
+        ]
+        for head in ("mdn", "mdn_fb", "latentfb"):
+            row = t["ablation"][head]
+            lines.append(f"| {NAMES[head]} | {pct(row['success0'])} | {pct(row['auc'])} |")
+        lines.append("")
+        plot_curves(result, {NAMES[h]: f"{h}_C20_f100" for h in ("mdn", "mdn_fb", "latentfb")},
+                    output_dir / "ablation.png", "FetchPush ablation (20 skills)")  # fmt: skip
+    lines += ["## Targets (from the issue; computed, not typed)", "", *targets(result), ""]
+    path = output_dir / "RESULTS.md"
+    path.write_text("\n".join(lines))
+    return path

@@ -1,0 +1,43 @@
+"""`latentfb-bench fetchpush`: the paper's FetchPush tables, end to end, written by this command.
+
+    latentfb-bench --preset=quick   # ≤ 30 min on 2 cores: fewer seeds, skills and fractions
+    latentfb-bench --preset=full    # the paper's grid: C ∈ {5,10,20,100}, 4 fractions, 5 seeds
+    latentfb-bench --preset=demo    # `make demo`: 200 demos, LatentFB(20) vs MDN(10), 4 noise scales
+
+Writes results.json, RESULTS.md and PNGs into --output_dir (default benchmarks/fetchpush/<preset>);
+datasets and checkpoints go to --work_dir and are reused when the command is rerun.
+"""
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import draccus
+
+from lerobot_latentfb.errors import LatentFBError
+from lerobot_latentfb.evaluation.fetchpush_bench import PRESETS, run_benchmark, shell_command
+from lerobot_latentfb.evaluation.fetchpush_report import write_results
+
+
+@dataclass
+class BenchConfig:
+    benchmark: str = "fetchpush"  # the only benchmark so far
+    preset: str = "quick"  # demo | quick | full
+    output_dir: Path | None = None  # default benchmarks/fetchpush/<preset>
+    work_dir: Path = Path("outputs/bench/fetchpush")  # datasets + checkpoints (reused on rerun)
+
+
+def main(argv: list[str] | None = None) -> None:
+    cfg = draccus.parse(BenchConfig, args=argv)
+    if cfg.benchmark != "fetchpush":
+        raise LatentFBError("benchmark", "'fetchpush'", repr(cfg.benchmark), "pass --benchmark=fetchpush")
+    if cfg.preset not in PRESETS:
+        raise LatentFBError("preset", f"one of {sorted(PRESETS)}", repr(cfg.preset), "pass --preset=quick")
+    output_dir = cfg.output_dir or Path("benchmarks/fetchpush") / cfg.preset
+    result = run_benchmark(cfg.preset, output_dir, cfg.work_dir / cfg.preset, shell_command())
+    path = write_results(result, output_dir)
+    print(path.read_text())
+    print(f"report: {path}\nplots: {sorted(str(p) for p in output_dir.glob('*.png'))}")
+
+
+if __name__ == "__main__":
+    main()
