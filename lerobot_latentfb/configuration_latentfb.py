@@ -44,7 +44,11 @@ class LatentFBConfig(PreTrainedConfig):
     n_skills: int = 20  # C: number of skills / mixture components (paper FetchPush: 20)
     latent_dim: int = 16  # S: latent state dimension (paper FetchPush: 16)
     hidden_dims: tuple[int, ...] = (256, 256)  # encoder / decoder MLP widths (paper BC: 2 × 256)
-    std_floor: float = 1e-4  # floor added after softplus for every std (encoder σ, σ_u, Σ_dec, σ_z)
+    std_floor: float = 1e-4  # floor added after softplus to the latent stds (encoder σ, Σ_dec, σ_z)
+    # Floor of the action stds σ_u(z, c) / MDN σ_i(z), in normalised action units (robomimic: 1e-4).
+    # A tiny floor lets exactly repeated actions (a scripted expert's zeros) become density spikes worth
+    # +9 nats per dimension, which pull the switcher's argmax onto them; 0.05 measured far better on FetchPush.
+    action_std_floor: float = 0.05
     mdn_tanh_means: bool = False  # mdn only: tanh-bound the component means μ_c(z) (robomimic style)
 
     # Loss (−ELBO of eq. 14; weights default to 1 = the paper's ELBO).
@@ -80,13 +84,11 @@ class LatentFBConfig(PreTrainedConfig):
         for key, (value, low) in checks.items():
             if not isinstance(value, int) or value < low:
                 raise LatentFBError(key, f"an integer ≥ {low}", repr(value), f"pass --{key}=<int ≥ {low}>")
-        if not self.std_floor > 0:
-            raise LatentFBError(
-                "policy.std_floor",
-                "a positive float",
-                repr(self.std_floor),
-                "pass e.g. --policy.std_floor=1e-4",
-            )
+        for key in ("std_floor", "action_std_floor"):
+            if not getattr(self, key) > 0:
+                raise LatentFBError(
+                    f"policy.{key}", "a positive float", repr(getattr(self, key)), f"pass e.g. --policy.{key}=1e-4"
+                )
         if not self.hidden_dims or any(h < 1 for h in self.hidden_dims):
             raise LatentFBError(
                 "policy.hidden_dims",

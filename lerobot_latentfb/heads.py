@@ -43,6 +43,7 @@ class SkillHead(nn.Module):
         self.feedback = config.head in ("latentfb", "mdn_fb")
         self.tanh_means = config.mdn_tanh_means and not self.feedback
         self.floor = config.std_floor
+        self.action_floor = config.action_std_floor
         self.n_samples = config.n_latent_samples
         self.weights = {
             "recon": config.recon_weight,
@@ -85,7 +86,7 @@ class SkillHead(nn.Module):
             means = self.means(z).view(shape)
             if self.tanh_means:
                 means = torch.tanh(means)
-        stds = eq.positive_std(self.action_std(z).view(shape), self.floor)
+        stds = eq.positive_std(self.action_std(z).view(shape), self.action_floor)
         return log_prior, means, stds
 
     def action_distribution(self, z: Tensor) -> D.MixtureSameFamily:
@@ -154,7 +155,7 @@ class SkillHead(nn.Module):
             if self.tanh_means:
                 action = torch.tanh(action)
         if sample_action:
-            stds = eq.positive_std(self.action_std(z).view(-1, self.n_skills, self.action_dim), self.floor)
+            stds = eq.positive_std(self.action_std(z).view(-1, self.n_skills, self.action_dim), self.action_floor)
             action = action + stds[torch.arange(len(skill)), skill] * torch.randn_like(action)
         return action, z, skill
 

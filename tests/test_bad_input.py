@@ -30,6 +30,7 @@ def raises(pattern: str):
         ({"latent_dim": 0}, "policy.latent_dim"),
         ({"std_floor": 0.0}, "policy.std_floor"),
         ({"std_floor": -1e-3}, "policy.std_floor"),
+        ({"action_std_floor": 0.0}, "policy.action_std_floor"),
         ({"head": "transformer"}, "policy.head"),
         ({"skill_selection": "softmax"}, "policy.skill_selection"),
         ({"n_latent_samples": 0}, "policy.n_latent_samples"),
