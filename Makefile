@@ -27,7 +27,7 @@ test-fast: install
 	$(BIN)/python -m pytest -q -m "not slow"
 
 demo: install
-	$(BIN)/python -m lerobot_latentfb.scripts.demo
+	$(BIN)/latentfb-bench --preset=demo
 
 lint: install
 	$(BIN)/ruff check . && $(BIN)/ruff format --check .

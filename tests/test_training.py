@@ -40,3 +40,25 @@ def test_elbo_rises_on_a_known_switching_system():
     assert after["elbo"] > before["elbo"] + 1.0, (before, after)
     assert after["action_log_lik"] > before["action_log_lik"] + 0.5, (before, after)
     assert after["recon"] > before["recon"], (before, after)
+
+
+def test_in_memory_training_writes_a_lerobot_checkpoint(switching_dataset, tmp_path):
+    """training.py's checkpoint loads through LeRobot's factory exactly like a lerobot-train one."""
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+
+    from lerobot_latentfb import LatentFBConfig
+    from lerobot_latentfb.training import train_in_memory
+
+    dataset = LeRobotDataset("local/switching", root=switching_dataset)
+    config = LatentFBConfig(head="mdn", n_skills=3, latent_dim=4, hidden_dims=(16,), device="cpu")
+    ckpt = train_in_memory(config, dataset, steps=5, batch_size=16, seed=0, output_dir=tmp_path, progress=False)
+    loaded_cfg = PreTrainedConfig.from_pretrained(ckpt)
+    policy = get_policy_class(loaded_cfg.type).from_pretrained(ckpt)
+    pre, post = make_pre_post_processors(loaded_cfg, pretrained_path=str(ckpt))
+    # the saved normaliser uses the dataset's stats: the dataset mean maps to 0
+    mean = torch.tensor(dataset.meta.stats["observation.state"]["mean"], dtype=torch.float32)
+    torch.testing.assert_close(pre({"observation.state": mean})["observation.state"], torch.zeros(1, 2))
+    action = post(policy.select_action(pre({"observation.state": mean})))
+    assert action.shape == (1, 2) and torch.isfinite(action).all()

@@ -1,26 +1,32 @@
 """The paper's FetchPush experiments (§IV-D, Tables IV–VI, Fig. 5) as one reproducible pipeline.
 
-collect expert demos → train every variant with `lerobot-train` (subprocess, the user's code path) →
+collect expert demos → train every variant (training.py: lerobot-train's policy, processors, optimizer
+preset and checkpoint format, with the data held in memory) →
 evaluate all of them with `evaluate_robustness` on the same episode seeds at every noise scale →
 aggregate mean ± std over training seeds → RESULTS.md + PNGs.
 """
 
 import json
-import os
+import multiprocessing as mp
 import shlex
 import subprocess
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from tqdm import tqdm
 
+from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
 from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
 from lerobot_latentfb.evaluation.robustness import evaluate_robustness, machine_info
+from lerobot_latentfb.training import train_in_memory
 
 
 @dataclass(frozen=True)
@@ -51,6 +57,7 @@ class Preset:
     noise_scales: tuple[float, ...]
     n_eval_episodes: int  # per scale; the same seeds for every model and scale
     experiments: tuple[str, ...] = ("skills", "fractions", "ablation")
+    workers: int = 2  # parallel training / evaluation processes (one torch thread each)
 
 
 PAPER_SCALES = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)
@@ -79,9 +86,7 @@ def plan(preset: Preset) -> dict[str, list[Run]]:
                 Run(head, c, f, seed) for f in preset.fractions for head, c in variants
             )
         if "ablation" in preset.experiments:
-            runs.setdefault("ablation", []).extend(
-                Run(h, 20, 1.0, seed) for h in ("mdn", "mdn_fb", "latentfb")
-            )
+            runs.setdefault("ablation", []).extend(Run(h, 20, 1.0, seed) for h in ("mdn", "mdn_fb", "latentfb"))
     return runs
 
 
@@ -95,28 +100,54 @@ def collect(root: Path, n_demos: int) -> int:
 
 
 def train(run: Run, preset: Preset, data_root: Path, n_episodes: int, out: Path) -> Path:
-    """`lerobot-train` one model (skipped when its checkpoint exists); returns the pretrained_model dir."""
-    ckpt = out / "checkpoints" / "last" / "pretrained_model"
+    """Train one model in a worker process (skipped when its checkpoint exists); returns pretrained_model.
+
+    Same policy, processors, optimizer preset and checkpoint format as lerobot-train (see training.py);
+    one torch thread per worker, because two workers with one thread each beat one with two on 2 cores.
+    """
+    ckpt = out / "pretrained_model"
     if (ckpt / "model.safetensors").is_file():
         return ckpt
+    torch.set_num_threads(1)
     episodes = list(range(max(1, round(run.fraction * n_episodes))))
-    cmd = [
-        str(Path(sys.executable).with_name("lerobot-train")), "--policy.type=latentfb",
-        f"--policy.head={run.head}", f"--policy.n_skills={run.n_skills}", f"--policy.optimizer_lr={preset.lr}",
-        "--policy.device=cpu", "--dataset.repo_id=local/fetch_push", f"--dataset.root={data_root}",
-        f"--dataset.episodes=[{','.join(map(str, episodes))}]", f"--steps={preset.steps}",
-        f"--batch_size={preset.batch_size}", f"--save_freq={preset.steps}", f"--log_freq={preset.steps // 4}",
-        f"--seed={run.seed}", "--num_workers=0", "--wandb.enable=false", f"--output_dir={out}",
-    ]  # fmt: skip
-    log = out.with_suffix(".log")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with log.open("w") as f:
-        result = subprocess.run(
-            cmd, stdout=f, stderr=subprocess.STDOUT, env={**os.environ, "HF_HUB_OFFLINE": "1"}
-        )
-    if result.returncode != 0:
-        raise RuntimeError(f"lerobot-train failed for {run.name}; see {log}")
-    return ckpt
+    dataset = LeRobotDataset("local/fetch_push", root=data_root, episodes=episodes)
+    config = LatentFBConfig(
+        head=run.head, n_skills=run.n_skills, optimizer_lr=preset.lr, device="cpu", push_to_hub=False
+    )
+    return train_in_memory(config, dataset, preset.steps, preset.batch_size, run.seed, out, progress=False)
+
+
+def train_all(runs: list[Run], preset: Preset, data_root: Path, n_episodes: int, work_dir: Path) -> dict[str, Path]:
+    jobs = [(r, preset, data_root, n_episodes, work_dir / "train" / r.name) for r in runs]
+    with ProcessPoolExecutor(max_workers=preset.workers, mp_context=mp.get_context("spawn")) as pool:
+        futures = {pool.submit(train, *job): job[0].name for job in jobs}
+        ckpts = {}
+        for future in tqdm(as_completed(futures), total=len(futures), desc="training models"):
+            ckpts[futures[future]] = future.result()
+    return ckpts
+
+
+def _evaluate(paths: list[Path], names: list[str], preset: Preset, command: str) -> dict[str, Any]:
+    torch.set_num_threads(1)
+    return evaluate_robustness(
+        paths, FetchPushEnvConfig(render_mode=None), list(preset.noise_scales), policy_names=names,
+        n_episodes=preset.n_eval_episodes, seed=EVAL_SEED, batch_size=10, device="cpu", command=command,
+        progress=False,
+    )  # fmt: skip
+
+
+def evaluate_all(runs: list[Run], ckpts: dict[str, Path], preset: Preset, command: str) -> dict[str, Any]:
+    """Split the models over the workers; every worker uses the same episode seeds and scales."""
+    names = [r.name for r in runs]
+    shards = [names[i :: preset.workers] for i in range(preset.workers) if names[i :: preset.workers]]
+    with ProcessPoolExecutor(max_workers=len(shards), mp_context=mp.get_context("spawn")) as pool:
+        futures = [pool.submit(_evaluate, [ckpts[n] for n in shard], shard, preset, command) for shard in shards]
+        results = [f.result() for f in tqdm(futures, desc="robustness sweeps")]
+    merged = results[0]
+    for other in results[1:]:
+        assert other["episode_seeds"] == merged["episode_seeds"]  # matched arms across shards
+        merged["policies"].update(other["policies"])
+    return merged
 
 
 def mean_std(values: list[float]) -> tuple[float, float]:
@@ -140,23 +171,19 @@ def aggregate(runs: list[Run], per_run: dict[str, dict[str, Any]], key) -> dict[
     return table
 
 
-def run_benchmark(preset_name: str, output_dir: Path, work_dir: Path, command: str) -> dict[str, Any]:
+def run_benchmark(
+    preset_name: str, output_dir: Path, work_dir: Path, command: str, preset: Preset | None = None
+) -> dict[str, Any]:
     """Everything: collect, train, evaluate, aggregate; writes results.json into `output_dir`."""
-    preset = PRESETS[preset_name]
+    preset = preset or PRESETS[preset_name]
     start = time.time()
     data_root = work_dir / "data" / f"fetch_push_{preset.n_demos}"
     n_episodes = collect(data_root, preset.n_demos)
     experiments = plan(preset)
     unique = sorted({r for runs in experiments.values() for r in runs}, key=lambda r: r.name)
-    ckpts = {}
-    for run in tqdm(unique, desc="training (lerobot-train)"):
-        ckpts[run.name] = train(run, preset, data_root, n_episodes, work_dir / "train" / run.name)
+    ckpts = train_all(unique, preset, data_root, n_episodes, work_dir)
     train_seconds = time.time() - start
-    robustness = evaluate_robustness(
-        [ckpts[r.name] for r in unique], FetchPushEnvConfig(render_mode=None), list(preset.noise_scales),
-        policy_names=[r.name for r in unique], n_episodes=preset.n_eval_episodes, seed=EVAL_SEED,
-        batch_size=10, device="cpu", command=command,
-    )  # fmt: skip
+    robustness = evaluate_all(unique, ckpts, preset, command)
     per_run = robustness["policies"]
     label = {"skills": lambda r: (r.head, r.n_skills), "fractions": lambda r: (r.head, r.fraction),
              "ablation": lambda r: r.head, "demo": lambda r: r.head}  # fmt: skip

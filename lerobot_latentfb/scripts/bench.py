@@ -4,7 +4,8 @@
     latentfb-bench --preset=full    # the paper's grid: C ∈ {5,10,20,100}, 4 fractions, 5 seeds
     latentfb-bench --preset=demo    # `make demo`: 200 demos, LatentFB(20) vs MDN(10), 4 noise scales
 
-Writes results.json, RESULTS.md and PNGs into --output_dir (default benchmarks/fetchpush/<preset>);
+Writes results.json, RESULTS.md and PNGs into --output_dir (default benchmarks/fetchpush/<preset>,
+outputs/demo for the demo);
 datasets and checkpoints go to --work_dir and are reused when the command is rerun.
 """
 
@@ -22,7 +23,7 @@ from lerobot_latentfb.evaluation.fetchpush_report import write_results
 class BenchConfig:
     benchmark: str = "fetchpush"  # the only benchmark so far
     preset: str = "quick"  # demo | quick | full
-    output_dir: Path | None = None  # default benchmarks/fetchpush/<preset>
+    output_dir: Path | None = None  # default benchmarks/fetchpush/<preset> (outputs/demo for the demo)
     work_dir: Path = Path("outputs/bench/fetchpush")  # datasets + checkpoints (reused on rerun)
 
 
@@ -32,7 +33,8 @@ def main(argv: list[str] | None = None) -> None:
         raise LatentFBError("benchmark", "'fetchpush'", repr(cfg.benchmark), "pass --benchmark=fetchpush")
     if cfg.preset not in PRESETS:
         raise LatentFBError("preset", f"one of {sorted(PRESETS)}", repr(cfg.preset), "pass --preset=quick")
-    output_dir = cfg.output_dir or Path("benchmarks/fetchpush") / cfg.preset
+    default = Path("outputs/demo") if cfg.preset == "demo" else Path("benchmarks/fetchpush") / cfg.preset
+    output_dir = cfg.output_dir or default
     result = run_benchmark(cfg.preset, output_dir, cfg.work_dir / cfg.preset, shell_command())
     path = write_results(result, output_dir)
     print(path.read_text())

@@ -1,0 +1,50 @@
+"""The FetchPush benchmark pipeline: planning, aggregation, and a tiny real end-to-end run."""
+
+import json
+
+import pytest
+
+from lerobot_latentfb.evaluation import fetchpush_bench as bench
+from lerobot_latentfb.evaluation.fetchpush_report import write_results
+
+
+def test_plan_shares_identical_runs_between_experiments():
+    preset = bench.PRESETS["quick"]
+    experiments = bench.plan(preset)
+    assert set(experiments) == {"skills", "fractions", "ablation"}
+    unique = {r for runs in experiments.values() for r in runs}
+    # latentfb(20, 100%) is in all three experiments and mdn(10, 100%) in two, but each is trained once
+    assert sum(r == bench.Run("latentfb", 20, 1.0, 0) for r in unique) == 1
+    assert (
+        bench.Run("mdn", 10, 1.0, 0) in experiments["skills"]
+        and bench.Run("mdn", 10, 1.0, 0) in experiments["fractions"]
+    )
+    assert len(unique) == 9  # 4 skills + (bc 25/100, mdn10 25, latentfb20 25) + mdn20, mdn_fb20
+
+
+def test_aggregate_is_mean_and_std_over_training_seeds():
+    runs = [bench.Run("mdn", 10, 1.0, s) for s in (0, 1)]
+    per_run = {runs[0].name: {"success": [1.0, 0.5], "auc": 0.75}, runs[1].name: {"success": [0.5, 0.0], "auc": 0.25}}
+    table = bench.aggregate(runs, per_run, key=lambda r: r.head)
+    assert table["mdn"]["success0"] == (0.75, 0.25)
+    assert table["mdn"]["auc"] == (0.5, 0.25)
+    assert table["mdn"]["curve"] == [0.75, 0.25] and table["mdn"]["n_models"] == 2
+
+
+@pytest.mark.slow
+def test_tiny_benchmark_writes_results_tables_and_plots(tmp_path):
+    tiny = bench.Preset(
+        n_demos=4, skills_grid=(), fractions=(0.5, 1.0), seeds=(0,), steps=20, batch_size=32, lr=1e-3,
+        noise_scales=(0.0, 0.3), n_eval_episodes=2, experiments=("fractions", "ablation"),
+    )  # fmt: skip
+    out = tmp_path / "results"
+    result = bench.run_benchmark("tiny", out, tmp_path / "work", "pytest", preset=tiny)
+    saved = json.loads((out / "results.json").read_text())
+    assert saved["episode_seeds"] == [bench.EVAL_SEED, bench.EVAL_SEED + 1]
+    assert set(saved["tables"]) == {"fractions", "ablation"}
+    assert set(saved["tables"]["ablation"]) == {"mdn", "mdn_fb", "latentfb"}
+    for run in saved["runs"].values():
+        assert len(run["success"]) == 2 and 0 <= run["auc"] <= 1
+    md = write_results(result, out).read_text()
+    assert "(b) by training-set fraction" in md and "(c) ablation" in md and "## Targets" in md
+    assert (out / "robustness.png").is_file() and (out / "ablation.png").is_file()
