@@ -14,7 +14,7 @@ from lerobot_latentfb.evaluation.skill_report import trajectory_views
 from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
 from lerobot_latentfb.processor_latentfb import make_latentfb_pre_post_processors
 from lerobot_latentfb.scripts import skills, stability
-from lerobot_latentfb.scripts.analysis_args import parse
+from lerobot_latentfb.scripts.cli import parse
 
 REPO_ID = "local/letters"
 N_SKILLS, LATENT_DIM, ACTION_DIM = 5, 4, 3

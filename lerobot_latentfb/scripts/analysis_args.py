@@ -1,11 +1,7 @@
-"""Flags shared by the analysis commands (`latentfb-skills`, `latentfb-stability`) and their parser."""
+"""Flags shared by the analysis commands (`latentfb-skills`, `latentfb-stability`)."""
 
 from dataclasses import dataclass
 from pathlib import Path
-
-import draccus
-
-from lerobot_latentfb.errors import LatentFBError
 
 
 @dataclass
@@ -23,17 +19,3 @@ class DatasetArgs:
     repo_id: str
     root: Path | None = None
     episodes: list[int] | None = None
-
-
-def parse[T](config_class: type[T], args: list[str]) -> T:
-    """draccus parse that re-raises a LatentFBError from a config's __post_init__ as it is (draccus would
-    wrap it in a DecodingError and hide the fix)."""
-    try:
-        return draccus.parse(config_class, args=args)
-    except draccus.utils.DecodingError as err:
-        cause = err.__cause__ or err.__context__
-        while cause is not None and not isinstance(cause, LatentFBError):
-            cause = cause.__cause__ or cause.__context__
-        if cause is None:
-            raise
-        raise cause from None

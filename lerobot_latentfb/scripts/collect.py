@@ -13,13 +13,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import datasets
-import draccus
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import HF_LEROBOT_HOME
 
 from lerobot_latentfb.datasets.collect import check_new_root, collect_episodes, write_dataset
 from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
 from lerobot_latentfb.errors import LatentFBError
+from lerobot_latentfb.scripts.cli import parse as parse_config
 
 
 @dataclass
@@ -73,16 +73,7 @@ def parse(args: list[str]) -> CollectConfig:
     """draccus parse; `--env.*` flags alone imply `--env.type=fetch_push` (draccus needs the type)."""
     if any(a.startswith("--env.") for a in args) and not any(a.startswith("--env.type") for a in args):
         args = ["--env.type=fetch_push", *args]
-    try:
-        return draccus.parse(CollectConfig, args=args)
-    except draccus.utils.DecodingError as err:
-        # draccus wraps errors raised in config __post_init__; surface ours as they are.
-        cause = err.__cause__ or err.__context__
-        while cause is not None and not isinstance(cause, LatentFBError):
-            cause = cause.__cause__ or cause.__context__
-        if cause is None:
-            raise
-        raise cause from None
+    return parse_config(CollectConfig, args)
 
 
 def main(argv: list[str] | None = None) -> None:

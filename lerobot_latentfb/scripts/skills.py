@@ -8,13 +8,9 @@ Writes skills.json, skills.md and PNGs (skill timeline, latent PCA with the goal
 matrix, trajectories coloured by skill for position-like states) into --output_dir.
 """
 
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-import datasets
-
-from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.latents import (
     check_source,
     encode_episodes,
@@ -23,7 +19,8 @@ from lerobot_latentfb.evaluation.latents import (
     state_names,
 )
 from lerobot_latentfb.evaluation.skill_report import trajectory_views, write_skill_report
-from lerobot_latentfb.scripts.analysis_args import DatasetArgs, PolicyArgs, parse
+from lerobot_latentfb.scripts.analysis_args import DatasetArgs, PolicyArgs
+from lerobot_latentfb.scripts.cli import report_main
 
 
 @dataclass
@@ -73,13 +70,7 @@ def run(cfg: SkillsConfig) -> dict[str, Path]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    datasets.disable_progress_bars()
-    try:
-        paths = run(parse(SkillsConfig, sys.argv[1:] if argv is None else argv))
-    except LatentFBError as e:  # bad input: one clear line, no traceback
-        sys.exit(f"error: {e}")
-    print(paths["md"].read_text())
-    print("wrote " + ", ".join(str(p) for p in paths.values()))
+    report_main(SkillsConfig, run, argv)
 
 
 if __name__ == "__main__":

@@ -8,16 +8,14 @@ normalised demo action, c the active skill) and reports, per skill, the eigenval
 of A_c − B_c K_c, the fit residual and the stable flag, in stability.json and stability.md.
 """
 
-import sys
 from dataclasses import dataclass
 from pathlib import Path
-
-import datasets
 
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.latents import check_source, encode_episodes, load_checkpoint, load_dataset
 from lerobot_latentfb.evaluation.stability_report import write_stability_report
-from lerobot_latentfb.scripts.analysis_args import DatasetArgs, PolicyArgs, parse
+from lerobot_latentfb.scripts.analysis_args import DatasetArgs, PolicyArgs
+from lerobot_latentfb.scripts.cli import report_main
 
 
 @dataclass
@@ -55,13 +53,7 @@ def run(cfg: StabilityConfig) -> dict[str, Path]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    datasets.disable_progress_bars()
-    try:
-        paths = run(parse(StabilityConfig, sys.argv[1:] if argv is None else argv))
-    except LatentFBError as e:  # bad input: one clear line, no traceback
-        sys.exit(f"error: {e}")
-    print(paths["md"].read_text())
-    print("wrote " + ", ".join(str(p) for p in paths.values()))
+    report_main(StabilityConfig, run, argv)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,35 @@
+"""Shared command-line plumbing of the latentfb-* commands."""
+
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import datasets
+import draccus
+
+from lerobot_latentfb.errors import LatentFBError
+
+
+def parse[T](config_class: type[T], args: list[str]) -> T:
+    """draccus parse that re-raises a LatentFBError from a config's __post_init__ as it is (draccus would
+    wrap it in a DecodingError and hide the fix)."""
+    try:
+        return draccus.parse(config_class, args=args)
+    except draccus.utils.DecodingError as err:
+        cause = err.__cause__ or err.__context__
+        while cause is not None and not isinstance(cause, LatentFBError):
+            cause = cause.__cause__ or cause.__context__
+        if cause is None:
+            raise
+        raise cause from None
+
+
+def report_main[T](config_class: type[T], run: Callable[[T], dict[str, Path]], argv: list[str] | None) -> None:
+    """Parse flags, run, print the markdown report; a bad input exits with one line, no traceback."""
+    datasets.disable_progress_bars()
+    try:
+        paths = run(parse(config_class, sys.argv[1:] if argv is None else argv))
+    except LatentFBError as e:
+        sys.exit(f"error: {e}")
+    print(paths["md"].read_text())
+    print("wrote " + ", ".join(str(p) for p in paths.values()))
