@@ -134,8 +134,11 @@ class SkillHead(nn.Module):
 
     # --- execution (Algorithm 1) --------------------------------------------------------------------
     def latent(self, h: Tensor, sample: bool) -> Tensor:
-        mean, std = self.encode(h)
-        return mean + std * torch.randn_like(mean) if sample and std is not None else mean
+        """z for execution: the encoder mean, or a sample z ~ q(z|o) when asked (variational only)."""
+        if sample and self.variational:
+            mean, std = self.encode(h)
+            return mean + std * torch.randn_like(mean)
+        return self.encoder(h)[..., : self.latent_dim]  # the mean half; no std needed
 
     def act(
         self, h: Tensor, sample_latent: bool, skill_selection: str, sample_action: bool

@@ -60,7 +60,8 @@ class LatentFBPolicy(PreTrainedPolicy):
         self._action_queue: deque[Tensor] = deque(maxlen=1)
 
     # --- input checks -------------------------------------------------------------------------------
-    def _check_batch(self, batch: dict[str, Tensor], need_action: bool, check_finite: bool) -> None:
+    def _check_batch(self, batch: dict[str, Tensor], need_action: bool) -> None:
+        """Every expected key is there, batched, with the configured dimension."""
         expected = {k: self.config.input_features[k].shape[0] for k in self.config.state_keys}
         if need_action:
             expected[ACTION] = self.config.action_dim
@@ -81,18 +82,23 @@ class LatentFBPolicy(PreTrainedPolicy):
                     found,
                     "pass batched, flattened features of the dimension the policy was built for",
                 )
-            if check_finite and not torch.isfinite(value).all():
+
+    def _check_finite(self, batch: dict[str, Tensor], obs: Tensor) -> None:
+        """One check on the concatenated observation (the hot path); the key is found only on failure."""
+        if torch.isfinite(obs).all():
+            return
+        for key in self.config.state_keys:
+            bad = (~torch.isfinite(batch[key])).sum().item()
+            if bad:
                 raise LatentFBError(
-                    key,
-                    "finite values",
-                    f"{(~torch.isfinite(value)).sum().item()} NaN/inf entries",
+                    key, "finite values", f"{bad} NaN/inf entries",
                     "check the sensor / env observation before calling select_action",
-                )
+                )  # fmt: skip
 
     # --- training -----------------------------------------------------------------------------------
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
         """Loss = −ELBO (latentfb), −log p(u|z) (mdn_fb, mdn) or MSE (bc); per-term means in the dict."""
-        self._check_batch(batch, need_action=True, check_finite=False)
+        self._check_batch(batch, need_action=True)
         obs, h = self.model.features(batch)
         per_sample, terms = self.model.head.loss(h, obs, batch[ACTION])
         info = {name: value.mean().item() for name, value in terms.items()}
@@ -106,8 +112,10 @@ class LatentFBPolicy(PreTrainedPolicy):
         """Algorithm 1 for a batch of observations: (B, A). Sets `last_skill` and `last_latent`."""
         if self.training:  # checked, not forced: Module.eval() walks every submodule on each call
             self.eval()
-        self._check_batch(batch, need_action=False, check_finite=True)
-        _, h = self.model.features(batch)
+        self._check_batch(batch, need_action=False)
+        obs = self.model.backbone.observation_vector(batch)
+        self._check_finite(batch, obs)
+        h = self.model.backbone(obs)
         cfg = self.config
         action, z, skill = self.model.head.act(h, cfg.sample_latent, cfg.skill_selection, cfg.sample_action)
         self.last_latent, self.last_skill = z, skill
@@ -129,8 +137,9 @@ class LatentFBPolicy(PreTrainedPolicy):
                 "train a skill head to inspect skills",
             )
         use_actions = use_actions and ACTION in batch
-        self._check_batch(batch, need_action=use_actions, check_finite=True)
-        _, h = self.model.features(batch)
+        self._check_batch(batch, need_action=use_actions)
+        obs, h = self.model.features(batch)
+        self._check_finite(batch, obs)
         action = batch[ACTION] if use_actions else None
         return self.model.head.infer(h, action, self.config.sample_latent)
 
