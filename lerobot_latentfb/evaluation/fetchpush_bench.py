@@ -13,7 +13,7 @@ import subprocess
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -58,6 +58,7 @@ class Preset:
     n_eval_episodes: int  # per scale; the same seeds for every model and scale
     experiments: tuple[str, ...] = ("skills", "fractions", "ablation")
     workers: int = 2  # parallel training / evaluation processes (one torch thread each)
+    latentfb_overrides: dict[str, Any] = field(default_factory=dict)  # extra LatentFBConfig fields, latentfb only
 
 
 PAPER_SCALES = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)
@@ -111,8 +112,9 @@ def train(run: Run, preset: Preset, data_root: Path, n_episodes: int, out: Path)
     torch.set_num_threads(1)
     episodes = list(range(max(1, round(run.fraction * n_episodes))))
     dataset = LeRobotDataset("local/fetch_push", root=data_root, episodes=episodes)
+    overrides = preset.latentfb_overrides if run.head == "latentfb" else {}
     config = LatentFBConfig(
-        head=run.head, n_skills=run.n_skills, optimizer_lr=preset.lr, device="cpu", push_to_hub=False
+        head=run.head, n_skills=run.n_skills, optimizer_lr=preset.lr, device="cpu", push_to_hub=False, **overrides
     )
     return train_in_memory(config, dataset, preset.steps, preset.batch_size, run.seed, out, progress=False)
 
