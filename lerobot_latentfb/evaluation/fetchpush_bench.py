@@ -62,13 +62,20 @@ class Preset:
 
 
 PAPER_SCALES = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)
+QUICK_SCALES = (0.0, 0.1, 0.2, 0.3)
+# Chosen on FetchPush success at σ=0 over seeds 100000–100029 (disjoint from EVAL_SEED's): with the paper's
+# weights (1, 1) the ELBO's 28-d reconstruction term dominated and latentfb reached 13%; 2 z-samples
+# instead of 10 for compute (the same Monte-Carlo objective, 3× cheaper).
+LATENTFB_TUNED = {"n_latent_samples": 2, "recon_weight": 0.1, "kl_z_weight": 0.1}
 PRESETS = {
-    "demo": Preset(200, (), (), (0,), 2000, 256, 1e-3, (0.0, 0.1, 0.2, 0.3), 20, ("demo",)),
-    "quick": Preset(500, (10, 20), (0.25, 1.0), (0,), 3000, 256, 1e-3, (0.0, 0.1, 0.2, 0.3), 30),
-    "full": Preset(2000, (5, 10, 20, 100), (0.25, 0.5, 0.75, 1.0), (0, 1, 2, 3, 4), 20000, 256, 1e-3,
-                   PAPER_SCALES, 100),
+    "demo": Preset(200, (), (), (0,), 8000, 256, 1e-3, QUICK_SCALES, 20, ("demo",),
+                   latentfb_overrides=LATENTFB_TUNED),
+    "quick": Preset(1000, (10, 20), (0.25, 1.0), (0,), 15000, 256, 1e-3, QUICK_SCALES, 50,
+                    latentfb_overrides=LATENTFB_TUNED),
+    "full": Preset(2000, (5, 10, 20, 100), (0.25, 0.5, 0.75, 1.0), (0, 1, 2, 3, 4), 30000, 256, 1e-3,
+                   PAPER_SCALES, 100, latentfb_overrides=LATENTFB_TUNED),
 }  # fmt: skip
-EVAL_SEED = 100_000  # evaluation episodes never share a seed with a training demo
+EVAL_SEED = 200_000  # evaluation episodes share no seed with the training demos or the tuning runs
 
 
 def plan(preset: Preset) -> dict[str, list[Run]]:
