@@ -18,11 +18,10 @@ from tqdm import tqdm
 
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.errors import LatentFBError
+from lerobot_latentfb.evaluation.loading import resolve_checkpoint
 from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
 
 SOURCES = ("posterior", "prior")
-CONFIG_FILE = "config.json"
-LAST_CHECKPOINT = Path("checkpoints/last/pretrained_model")  # inside a lerobot-train output_dir
 
 
 @dataclass
@@ -55,15 +54,7 @@ def check_source(source: str) -> str:
 def load_checkpoint(path: str | Path, device: str | None = None) -> Checkpoint:
     """A latentfb skill policy (not `bc`) and its saved preprocessor from a `pretrained_model` folder or
     a lerobot-train output_dir (its last checkpoint)."""
-    path = Path(path)
-    resolved = next((p for p in (path, path / LAST_CHECKPOINT) if (p / CONFIG_FILE).is_file()), None)
-    if resolved is None:
-        raise LatentFBError(
-            "policy.path",
-            f"a pretrained_model folder with {CONFIG_FILE}",
-            f"{path} (no {CONFIG_FILE} there or under {LAST_CHECKPOINT})",
-            "pass <train output_dir>/checkpoints/<step>/pretrained_model",
-        )
+    resolved = resolve_checkpoint(path, flag="policy.path")
     config = PreTrainedConfig.from_pretrained(resolved)
     if not isinstance(config, LatentFBConfig) or not config.has_skills:
         found = f"head {config.head!r}" if isinstance(config, LatentFBConfig) else f"type {config.type!r}"

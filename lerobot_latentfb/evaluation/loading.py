@@ -30,14 +30,17 @@ class LoadedPolicy:
         return self.policy.config
 
 
-def resolve_checkpoint(path: str | Path) -> Path:
-    """The `pretrained_model` folder for `path`, which may also be a lerobot-train output_dir."""
+def resolve_checkpoint(path: str | Path, flag: str = "policy_paths") -> Path:
+    """The `pretrained_model` folder for `path`, which may also be a lerobot-train output_dir.
+
+    `flag` names the command-line option the path came from, for the error message.
+    """
     path = Path(path)
     for candidate in (path, path / LAST_CHECKPOINT):
         if (candidate / CONFIG_FILE).is_file():
             return candidate
     raise LatentFBError(
-        "policy_paths",
+        flag,
         f"a local pretrained_model folder with {CONFIG_FILE}",
         f"{path} (no {CONFIG_FILE} there or under {LAST_CHECKPOINT})",
         "pass <train output_dir>/checkpoints/<step>/pretrained_model",
