@@ -1,5 +1,6 @@
 """Real `lerobot-train` subprocesses on a local LeRobotDataset; checkpoints load through LeRobot's factory."""
 
+import json
 import os
 import subprocess
 import sys
@@ -28,9 +29,7 @@ def lerobot_train(dataset_root: Path, output_dir: Path, *flags: str) -> subproce
 @pytest.mark.slow
 @pytest.mark.parametrize("head", ["latentfb", "mdn_fb", "mdn", "bc"])
 def test_lerobot_train_writes_a_checkpoint_that_loads_and_acts(head, switching_dataset, tmp_path):
-    result = lerobot_train(
-        switching_dataset, tmp_path / "run", f"--policy.head={head}", "--policy.n_skills=4"
-    )
+    result = lerobot_train(switching_dataset, tmp_path / "run", f"--policy.head={head}", "--policy.n_skills=4")
     assert result.returncode == 0, result.stderr[-3000:]
     ckpt = tmp_path / "run" / "checkpoints" / "last" / "pretrained_model"
     assert (ckpt / "model.safetensors").is_file() and (ckpt / "policy_preprocessor.json").is_file()
@@ -54,3 +53,25 @@ def test_unknown_head_error_reaches_the_lerobot_train_user(switching_dataset, tm
     result = lerobot_train(switching_dataset, tmp_path / "run", "--policy.head=gmm")
     assert result.returncode != 0
     assert "policy.head: expected one of" in result.stderr + result.stdout
+
+
+@pytest.mark.slow
+def test_lerobot_eval_runs_a_trained_policy_on_the_fetch_push_env(tmp_path):
+    """collect → lerobot-train → lerobot-eval --env.type=fetch_push, all real subprocesses."""
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "egl"}
+    bin_dir = Path(sys.executable).parent
+    data = tmp_path / "fetch_push"
+    collect = [str(bin_dir / "latentfb-collect"), "--n_episodes=3", f"--root={data}", "--progress=false"]
+    assert subprocess.run(collect, env=env, capture_output=True, timeout=300).returncode == 0
+    train = lerobot_train(data, tmp_path / "run", "--dataset.repo_id=local/fetch_push", "--policy.n_skills=4")
+    assert train.returncode == 0, train.stderr[-3000:]
+    ckpt = tmp_path / "run" / "checkpoints" / "last" / "pretrained_model"
+    cmd = [
+        str(bin_dir / "lerobot-eval"), f"--policy.path={ckpt}", "--policy.device=cpu", "--env.type=fetch_push",
+        "--eval.n_episodes=2", "--eval.batch_size=2", "--eval.use_async_envs=false", f"--output_dir={tmp_path / 'eval'}",
+    ]  # fmt: skip
+    result = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
+    assert info["overall"]["n_episodes"] == 2 and 0.0 <= info["overall"]["pc_success"] <= 100.0
+    assert list(info["per_group"]) == ["fetch_push"]
