@@ -68,7 +68,8 @@ def test_lerobot_eval_runs_a_trained_policy_on_the_fetch_push_env(tmp_path):
     ckpt = tmp_path / "run" / "checkpoints" / "last" / "pretrained_model"
     cmd = [
         str(bin_dir / "lerobot-eval"), f"--policy.path={ckpt}", "--policy.device=cpu", "--env.type=fetch_push",
-        "--eval.n_episodes=2", "--eval.batch_size=2", "--eval.use_async_envs=false", f"--output_dir={tmp_path / 'eval'}",
+        "--eval.n_episodes=2", "--eval.batch_size=2", "--eval.use_async_envs=false",
+        f"--output_dir={tmp_path / 'eval'}",
     ]  # fmt: skip
     result = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
     assert result.returncode == 0, result.stderr[-3000:]
