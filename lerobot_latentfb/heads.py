@@ -125,12 +125,11 @@ class SkillHead(nn.Module):
         prior_std = eq.positive_std(self.prior_raw_std, self.floor)
         kl_z = eq.kl_diag_gaussians(mean, std, self.prior_mean, prior_std)
         terms = eq.elbo_terms(obs_ll, comp_ll, log_prior, kl_z)
-        w = self.weights
-        elbo = w["recon"] * terms["recon"] + w["action"] * terms["action"]
-        elbo = elbo - w["kl_z"] * terms["kl_z"] - w["kl_delta"] * terms["kl_delta"]
-        terms["elbo"] = elbo
+        sign = {"recon": 1.0, "action": 1.0, "kl_z": -1.0, "kl_delta": -1.0}
+        objective = sum(sign[k] * self.weights[k] * terms[k] for k in sign)  # the ELBO when all weights are 1
+        terms["elbo"] = sum(sign[k] * terms[k] for k in sign)  # always the unweighted ELBO, for the log
         terms["action_log_lik"] = eq.mixture_log_likelihood(log_prior, comp_ll).mean(0)
-        return -elbo, terms
+        return -objective, terms
 
     # --- execution (Algorithm 1) --------------------------------------------------------------------
     def latent(self, h: Tensor, sample: bool) -> Tensor:

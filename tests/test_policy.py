@@ -40,9 +40,10 @@ def test_term_weights_scale_the_loss():
     torch.manual_seed(3)
     _, info = base.forward(batch)
     torch.manual_seed(3)
-    loss, _ = no_recon.forward(batch)
+    loss, weighted_info = no_recon.forward(batch)
     expected = -(info["action"] - info["kl_z"] - info["kl_delta"])
     assert loss.item() == pytest.approx(expected, rel=1e-5)
+    assert weighted_info["elbo"] == pytest.approx(info["elbo"], rel=1e-5)  # the log keeps the true ELBO
 
 
 def test_gradients_reach_every_parameter_group():
