@@ -1,6 +1,8 @@
 # Two entry points on a fresh machine: `make demo` (the main job) and `make test` (the test suite).
 # Both create the Python 3.12 virtual environment themselves.
-PYTHON ?= $(shell command -v python3.12 || echo /root/.pyenv/versions/3.12.1/bin/python3.12)
+# The first interpreter that really runs Python >= 3.12 (a pyenv shim can exist and still fail).
+PYTHON ?= $(shell for p in python3.12 /root/.pyenv/versions/3.12.1/bin/python3.12 python3; do \
+	$$p -c 'import sys; assert sys.version_info >= (3, 12)' 2>/dev/null && echo $$p && break; done)
 VENV := .venv
 BIN := $(VENV)/bin
 export HF_HUB_OFFLINE := 1
@@ -9,6 +11,7 @@ export MUJOCO_GL := egl
 .PHONY: install test test-fast demo lint bench-latency
 
 $(BIN)/.installed: pyproject.toml
+	@test -n "$(PYTHON)" || { echo "error: Python >= 3.12 not found; pass PYTHON=/path/to/python3.12"; exit 1; }
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -e ".[sim,test]"
