@@ -16,22 +16,33 @@ def mlp(in_dim: int, hidden_dims: tuple[int, ...] | list[int], out_dim: int | No
 
 
 class StateBackbone(nn.Module):
-    """Concatenates the normalised low-dim inputs into o (B, D) and runs an MLP trunk: o → h.
+    """Concatenates the normalised low-dim inputs into o and runs an MLP trunk: o → h.
 
-    `observation_vector` is also what the latentfb decoder reconstructs: the normalised
-    `observation.state` ⊕ `observation.environment_state` vector, in that order.
+    With `n_obs_steps` > 1 the input is a history (B, T, D): the trunk encodes every frame and an LSTM
+    over the frames gives h (the paper's writing-task encoder: MLP + LSTM). `current_observation` — the
+    normalised `observation.state` ⊕ `observation.environment_state` of the last frame — is what the
+    latentfb decoder reconstructs.
     """
 
-    def __init__(self, state_keys: list[str], obs_dim: int, hidden_dims: tuple[int, ...]):
+    def __init__(self, state_keys: list[str], obs_dim: int, hidden_dims: tuple[int, ...], n_obs_steps: int = 1):
         super().__init__()
         self.state_keys = list(state_keys)
         self.trunk = mlp(obs_dim, hidden_dims)
         self.feature_dim = hidden_dims[-1]
+        self.history = nn.LSTM(self.feature_dim, self.feature_dim, batch_first=True) if n_obs_steps > 1 else None
 
     def observation_vector(self, batch: dict[str, Tensor]) -> Tensor:
+        """(B, D), or (B, T, D) for a history."""
         if len(self.state_keys) == 1:
             return batch[self.state_keys[0]]
         return torch.cat([batch[k] for k in self.state_keys], dim=-1)
 
+    @staticmethod
+    def current_observation(obs: Tensor) -> Tensor:
+        return obs[:, -1] if obs.ndim == 3 else obs
+
     def forward(self, obs: Tensor) -> Tensor:
-        return self.trunk(obs)
+        h = self.trunk(obs)
+        if self.history is not None:
+            h = self.history(h)[0][:, -1]  # the LSTM output at the current frame
+        return h

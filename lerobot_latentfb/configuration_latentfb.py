@@ -29,7 +29,9 @@ class LatentFBConfig(PreTrainedConfig):
     """
 
     # Input / output structure.
-    n_obs_steps: int = 1  # observation history length; only the current frame is supported (paper FetchPush)
+    # Observation history length: 1 = the current frame (paper FetchPush); > 1 adds an LSTM over the last
+    # n_obs_steps frames to the backbone (paper's writing task), with an observation queue at inference.
+    n_obs_steps: int = 1
 
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {
@@ -73,9 +75,7 @@ class LatentFBConfig(PreTrainedConfig):
     def __post_init__(self):
         super().__post_init__()
         if self.head not in HEADS:
-            raise LatentFBError(
-                "policy.head", f"one of {HEADS}", repr(self.head), "pass --policy.head=latentfb"
-            )
+            raise LatentFBError("policy.head", f"one of {HEADS}", repr(self.head), "pass --policy.head=latentfb")
         checks = {
             "policy.n_skills": (self.n_skills, 1),
             "policy.latent_dim": (self.latent_dim, 1),
@@ -106,12 +106,9 @@ class LatentFBConfig(PreTrainedConfig):
         for key in ("recon_weight", "action_weight", "kl_z_weight", "kl_delta_weight"):
             if getattr(self, key) < 0:
                 raise LatentFBError(f"policy.{key}", "a weight ≥ 0", repr(getattr(self, key)), "use 1.0")
-        if self.n_obs_steps != 1:
+        if not isinstance(self.n_obs_steps, int) or self.n_obs_steps < 1:
             raise LatentFBError(
-                "policy.n_obs_steps",
-                "1 (history encoders are not implemented yet)",
-                repr(self.n_obs_steps),
-                "pass --policy.n_obs_steps=1",
+                "policy.n_obs_steps", "an integer ≥ 1", repr(self.n_obs_steps), "pass --policy.n_obs_steps=1"
             )
 
     @property
@@ -171,8 +168,8 @@ class LatentFBConfig(PreTrainedConfig):
         return None
 
     @property
-    def observation_delta_indices(self) -> None:
-        return None
+    def observation_delta_indices(self) -> list[int] | None:
+        return list(range(1 - self.n_obs_steps, 1)) if self.n_obs_steps > 1 else None
 
     @property
     def action_delta_indices(self) -> None:

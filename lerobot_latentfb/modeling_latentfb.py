@@ -19,18 +19,14 @@ class LatentFB(nn.Module):
 
     def __init__(self, config: LatentFBConfig):
         super().__init__()
-        self.backbone = StateBackbone(config.state_keys, config.obs_dim, config.hidden_dims)
+        self.backbone = StateBackbone(config.state_keys, config.obs_dim, config.hidden_dims, config.n_obs_steps)
         feature_dim = self.backbone.feature_dim
-        self.head = (
-            SkillHead(config, feature_dim, config.obs_dim)
-            if config.has_skills
-            else BCHead(config, feature_dim)
-        )
+        self.head = SkillHead(config, feature_dim, config.obs_dim) if config.has_skills else BCHead(config, feature_dim)
 
     def features(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
-        """The observation vector o (B, D) and the trunk features h."""
+        """The current observation vector o (B, D) and the backbone features h."""
         obs = self.backbone.observation_vector(batch)
-        return obs, self.backbone(obs)
+        return self.backbone.current_observation(obs), self.backbone(obs)
 
 
 class LatentFBPolicy(PreTrainedPolicy):
@@ -57,11 +53,14 @@ class LatentFBPolicy(PreTrainedPolicy):
         """Called at every rollout start."""
         self.last_skill: Tensor | None = None  # (B,) skill executed by the last select_action
         self.last_latent: Tensor | None = None  # (B, S) latent z of the last select_action
-        self._action_queue: deque[Tensor] = deque(maxlen=1)
+        # The last n_obs_steps observation vectors (history encoder only), filled with the first one at
+        # the start of a rollout, as LeRobot's policies do.
+        self._obs_queue: deque[Tensor] = deque(maxlen=self.config.n_obs_steps)
 
     # --- input checks -------------------------------------------------------------------------------
-    def _check_batch(self, batch: dict[str, Tensor], need_action: bool) -> None:
-        """Every expected key is there, batched, with the configured dimension."""
+    def _check_batch(self, batch: dict[str, Tensor], need_action: bool, history: bool = False) -> None:
+        """Every expected key is there, batched (B, D) — or (B, T, D) for a training history — with the
+        configured dimension."""
         expected = {k: self.config.input_features[k].shape[0] for k in self.config.state_keys}
         if need_action:
             expected[ACTION] = self.config.action_dim
@@ -74,11 +73,14 @@ class LatentFBPolicy(PreTrainedPolicy):
                     "feed the policy the features it was trained with (see config.input_features)",
                 )
             value = batch[key]
-            if not isinstance(value, Tensor) or value.ndim != 2 or value.shape[-1] != dim:
+            steps = self.config.n_obs_steps if history and key != ACTION else None
+            shape_ok = isinstance(value, Tensor) and value.shape[-1] == dim
+            shape_ok = shape_ok and (value.shape[1:-1] == (steps,) if steps else value.ndim == 2)
+            if not shape_ok:
                 found = f"shape {tuple(value.shape)}" if isinstance(value, Tensor) else type(value).__name__
                 raise LatentFBError(
                     key,
-                    f"a tensor of shape (B, {dim})",
+                    f"a tensor of shape (B, {steps}, {dim})" if steps else f"a tensor of shape (B, {dim})",
                     found,
                     "pass batched, flattened features of the dimension the policy was built for",
                 )
@@ -98,7 +100,7 @@ class LatentFBPolicy(PreTrainedPolicy):
     # --- training -----------------------------------------------------------------------------------
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
         """Loss = −ELBO (latentfb), −log p(u|z) (mdn_fb, mdn) or MSE (bc); per-term means in the dict."""
-        self._check_batch(batch, need_action=True)
+        self._check_batch(batch, need_action=True, history=self.config.n_obs_steps > 1)
         obs, h = self.model.features(batch)
         per_sample, terms = self.model.head.loss(h, obs, batch[ACTION])
         info = {name: value.mean().item() for name, value in terms.items()}
@@ -115,8 +117,13 @@ class LatentFBPolicy(PreTrainedPolicy):
         self._check_batch(batch, need_action=False)
         obs = self.model.backbone.observation_vector(batch)
         self._check_finite(batch, obs)
-        h = self.model.backbone(obs)
         cfg = self.config
+        if cfg.n_obs_steps > 1:
+            while len(self._obs_queue) < cfg.n_obs_steps - 1:
+                self._obs_queue.append(obs)
+            self._obs_queue.append(obs)
+            obs = torch.stack(list(self._obs_queue), dim=1)  # (B, T, D)
+        h = self.model.backbone(obs)
         action, z, skill = self.model.head.act(h, cfg.sample_latent, cfg.skill_selection, cfg.sample_action)
         self.last_latent, self.last_skill = z, skill
         return action
@@ -137,7 +144,7 @@ class LatentFBPolicy(PreTrainedPolicy):
                 "train a skill head to inspect skills",
             )
         use_actions = use_actions and ACTION in batch
-        self._check_batch(batch, need_action=use_actions)
+        self._check_batch(batch, need_action=use_actions, history=self.config.n_obs_steps > 1)
         obs, h = self.model.features(batch)
         self._check_finite(batch, obs)
         action = batch[ACTION] if use_actions else None
@@ -153,11 +160,7 @@ class LatentFBPolicy(PreTrainedPolicy):
         if found != expected:
             missing = sorted(set(expected) - set(found))
             unexpected = sorted(set(found) - set(expected))
-            shapes = [
-                f"{k}: {found[k]} vs {expected[k]}"
-                for k in expected
-                if k in found and found[k] != expected[k]
-            ]
+            shapes = [f"{k}: {found[k]} vs {expected[k]}" for k in expected if k in found and found[k] != expected[k]]
             raise LatentFBError(
                 model_file,
                 "parameters matching the policy config",

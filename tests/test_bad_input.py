@@ -36,7 +36,7 @@ def raises(pattern: str):
         ({"n_latent_samples": 0}, "policy.n_latent_samples"),
         ({"kl_z_weight": -1.0}, "policy.kl_z_weight"),
         ({"hidden_dims": ()}, "policy.hidden_dims"),
-        ({"n_obs_steps": 2}, "policy.n_obs_steps"),
+        ({"n_obs_steps": 0}, "policy.n_obs_steps"),
     ],
 )
 def test_bad_config_values(overrides, key):

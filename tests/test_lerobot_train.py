@@ -76,3 +76,17 @@ def test_lerobot_eval_runs_a_trained_policy_on_the_fetch_push_env(tmp_path):
     info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
     assert info["overall"]["n_episodes"] == 2 and 0.0 <= info["overall"]["pc_success"] <= 100.0
     assert list(info["per_group"]) == ["fetch_push"]
+
+
+@pytest.mark.slow
+def test_lerobot_train_with_a_history_encoder(switching_dataset, tmp_path):
+    """--policy.n_obs_steps=3: LeRobot's loader delivers (B, 3, D) histories; the checkpoint acts step by step."""
+    result = lerobot_train(switching_dataset, tmp_path / "run", "--policy.n_obs_steps=3", "--policy.n_skills=4")
+    assert result.returncode == 0, result.stderr[-3000:]
+    ckpt = tmp_path / "run" / "checkpoints" / "last" / "pretrained_model"
+    policy = LatentFBPolicy.from_pretrained(ckpt)
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(ckpt))
+    assert policy.config.n_obs_steps == 3 and policy.model.backbone.history is not None
+    for _ in range(4):
+        action = post(policy.select_action(pre({"observation.state": torch.tensor([-0.5, -0.5])})))
+    assert action.shape == (1, 2) and len(policy._obs_queue) == 3

@@ -5,6 +5,7 @@ import torch
 from conftest import HEADS, random_batch, small_config, small_policy
 
 from lerobot_latentfb import equations as eq
+from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
 
 
@@ -26,9 +27,7 @@ def test_latentfb_reports_each_elbo_term_and_loss_is_minus_elbo():
     loss, info = small_policy("latentfb").forward(random_batch(16))
     assert {"recon", "action", "kl_z", "kl_delta", "elbo"} <= set(info)
     assert info["kl_z"] >= 0 and info["kl_delta"] >= 0
-    assert info["recon"] + info["action"] - info["kl_z"] - info["kl_delta"] == pytest.approx(
-        info["elbo"], rel=1e-5
-    )
+    assert info["recon"] + info["action"] - info["kl_z"] - info["kl_delta"] == pytest.approx(info["elbo"], rel=1e-5)
     assert loss.item() == pytest.approx(-info["elbo"], rel=1e-6)
 
 
@@ -130,9 +129,7 @@ def test_infer_skills_posterior_is_bayes_rule(head):
     torch.testing.assert_close(out.skill_posterior, by_hand)
     assert torch.equal(out.skill, out.skill_posterior.argmax(-1))
     prior_only = policy.infer_skills(batch, use_actions=False)
-    assert prior_only.skill_posterior is None and torch.equal(
-        prior_only.skill, prior_only.skill_prior.argmax(-1)
-    )
+    assert prior_only.skill_posterior is None and torch.equal(prior_only.skill, prior_only.skill_prior.argmax(-1))
 
 
 def test_goals_and_gains_of_mdn_reproduce_its_means():
@@ -160,3 +157,28 @@ def test_default_config_is_the_papers_fetchpush_setup():
     assert (default.n_skills, default.latent_dim, default.n_latent_samples) == (20, 16, 10)
     assert default.optimizer_lr == 1e-4 and default.get_optimizer_preset().lr == 1e-4
     assert default.push_to_hub is False and default.head == "latentfb"
+
+
+def test_history_encoder_trains_on_sequences_and_queues_observations_at_inference():
+    """n_obs_steps > 1: an LSTM over the last frames; select_action keeps an observation queue."""
+    policy = small_policy("latentfb", n_obs_steps=3)
+    assert policy.config.observation_delta_indices == [-2, -1, 0]
+    batch = {"observation.state": torch.randn(8, 3, 28), "action": torch.randn(8, 3)}
+    loss, _ = policy.forward(batch)
+    loss.backward()
+    assert all(p.grad is not None for p in policy.model.backbone.history.parameters())
+    frames = [torch.randn(2, 28) for _ in range(4)]
+    actions = [policy.select_action({"observation.state": f}) for f in frames]
+    # the queue holds the last 3 frames: the 4th action equals the model on frames 1..3
+    h = policy.model.backbone(torch.stack(frames[1:], dim=1))
+    expected, _, _ = policy.model.head.act(h, False, "argmax", False)
+    torch.testing.assert_close(actions[-1], expected)
+    # a fresh rollout fills the queue with copies of its first frame
+    policy.reset()
+    first = policy.select_action({"observation.state": frames[0]})
+    expected, _, _ = policy.model.head.act(
+        policy.model.backbone(frames[0].unsqueeze(1).expand(-1, 3, -1)), False, "argmax", False
+    )
+    torch.testing.assert_close(first, expected)
+    with pytest.raises(LatentFBError, match=r"observation.state: expected a tensor of shape \(B, 3, 28\)"):
+        policy.forward({"observation.state": torch.randn(8, 28), "action": torch.randn(8, 3)})
