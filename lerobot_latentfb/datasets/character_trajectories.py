@@ -8,7 +8,8 @@ No package ships the data offline, so the user supplies `mixoutALL_shifted.mat` 
     letters, a cell of one-character strings).
 Velocities are integrated to positions starting at (0, 0, 0): state x_t = Σ_{k<t} v_k, action
 u_t = x_{t+1} − x_t (= v_t at full rate); z is the integrated force channel (pen pressure relative to
-the start, higher = pressing harder). Task = the letter.
+the start, higher = pressing harder). Task = the letter; `observation.environment_state` = its one-hot
+over the 20 letters (the paper's character token, written by `letters.write_letter_episodes`).
 """
 
 from collections.abc import Iterator, Sequence
@@ -19,7 +20,7 @@ import scipy.io
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from tqdm import tqdm
 
-from lerobot_latentfb.datasets.writer import write_episodes
+from lerobot_latentfb.datasets.letters import write_letter_episodes
 from lerobot_latentfb.errors import LatentFBError
 
 SAMPLE_RATE = 200  # Hz, of the tablet recordings
@@ -102,7 +103,7 @@ def episodes(
     stride: int = 1,
     max_per_letter: int | None = None,
 ) -> Iterator[tuple[np.ndarray, np.ndarray, str]]:
-    """(states, actions, letter) for `datasets.writer.write_episodes`, optionally only `letters` and
+    """(states, actions, letter) for `letters.write_letter_episodes`, optionally only `letters` and
     at most `max_per_letter` samples of each (in file order)."""
     if stride < 1:
         raise LatentFBError("stride", "an integer ≥ 1", repr(stride), "pass 1 (200 Hz) or e.g. 4 (50 Hz)")
@@ -134,4 +135,4 @@ def write_character_dataset(
     """A LeRobotDataset at `root` (which must not exist yet) at fps = round(200 / stride)."""
     fps = max(1, round(SAMPLE_RATE / stride))
     stream = episodes(mat_path, letters, stride, max_per_letter)
-    return write_episodes(root, repo_id, fps, tqdm(stream, "writing characters", disable=not progress))
+    return write_letter_episodes(root, repo_id, fps, tqdm(stream, "writing characters", disable=not progress))

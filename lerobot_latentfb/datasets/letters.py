@@ -6,16 +6,22 @@ proportional segment u = k (w_i − x) (clipped to a top speed) per waypoint w_i
 State = pen position (x, y, z) with z the pen height (PEN_DOWN on the paper, PEN_UP lifted); action =
 the displacement to the next state; task = the letter. Every sample varies in size, aspect, slant,
 waypoints, gain and action noise. As in the Character Trajectories data, strokes start at (0, 0).
+
+Task conditioning: the paper selects the letter with "a character embedding token" (§IV-E). Here every
+frame also stores `observation.environment_state` = the one-hot of the letter over the 20 UCI letters
+(`LETTERS` order), so a state-only policy, which concatenates observation.state ⊕
+observation.environment_state, knows which letter to write. The UCI loader writes the same feature.
 """
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 from tqdm import tqdm
 
-from lerobot_latentfb.datasets.writer import write_episodes
+from lerobot_latentfb.datasets.writer import state_action_features
 from lerobot_latentfb.errors import LatentFBError
 
 # The 20 single-stroke letters of the UCI Character Trajectories set; x-height 1, ascenders to 2,
@@ -45,6 +51,7 @@ WAYPOINTS: dict[str, list[tuple[float, float]]] = {
     "y": [(0.0, 1.0), (0.45, 0.1), (1.0, 1.0), (0.4, -0.6), (0.1, -1.0)],
     "z": [(0.0, 1.0), (1.0, 1.0), (0.0, 0.0), (1.0, 0.0)],
 }  # fmt: skip
+LETTERS = tuple(WAYPOINTS)  # the one-hot order of observation.environment_state (UCI `consts.key` order)
 
 PEN_DOWN, PEN_UP = 0.0, 0.3  # pen heights z: on the paper, lifted
 GAIN = 0.4  # fraction of the distance to the current waypoint covered per step
@@ -53,6 +60,7 @@ TOLERANCE = 0.05  # switch to the next waypoint when this close
 HOLD_STEPS = 5  # zero-displacement steps at the end: the "stop" skill
 MAX_SEGMENT_STEPS = 100  # safety cap per waypoint
 FPS = 20
+START = np.array([0.0, 0.0, PEN_UP])  # every stroke starts lifted above (0, 0)
 
 
 def check_letters(letters: Sequence[str] | None) -> list[str]:
@@ -69,6 +77,48 @@ def check_letters(letters: Sequence[str] | None) -> list[str]:
     return letters
 
 
+def one_hot(letter: str) -> np.ndarray:
+    """The task token of `letter`: (20,) float32, 1 at its index in `LETTERS`."""
+    if letter not in LETTERS:
+        raise LatentFBError(
+            "letter", f"one of the 20 single-stroke letters {''.join(LETTERS)}", repr(letter), "pick one of those"
+        )
+    token = np.zeros(len(LETTERS), dtype=np.float32)
+    token[LETTERS.index(letter)] = 1.0
+    return token
+
+
+def letter_features(state_dim: int = 3, action_dim: int = 3) -> dict[str, dict]:
+    """Dataset features: pen state, displacement action and the one-hot letter (`observation.environment_state`)."""
+    features = state_action_features(state_dim, action_dim)
+    features[OBS_ENV_STATE] = {"dtype": "float32", "shape": (len(LETTERS),), "names": [f"letter_{c}" for c in LETTERS]}
+    return features
+
+
+def write_letter_episodes(
+    root: str | Path, repo_id: str, fps: int, episodes: Iterable[tuple[np.ndarray, np.ndarray, str]]
+) -> LeRobotDataset:
+    """Like `writer.write_episodes` (episodes of (states (T, 3), actions (T, 3), letter)), plus every frame's
+    one-hot letter. A separate writer because `write_episodes` has a fixed state/action feature set."""
+    root = Path(root)
+    if root.exists():  # LeRobotDataset.create refuses to overwrite
+        raise LatentFBError("root", "a path that does not exist yet", f"existing {root}", "pass a new --root")
+    dataset = None
+    for states, actions, letter in episodes:
+        token = one_hot(letter)
+        if dataset is None:
+            features = letter_features(states.shape[1], actions.shape[1])
+            dataset = LeRobotDataset.create(repo_id, fps, features, root=root, use_videos=False)
+        for state, action in zip(states, actions, strict=True):
+            frame = {OBS_STATE: state.astype(np.float32), OBS_ENV_STATE: token, ACTION: action.astype(np.float32)}
+            dataset.add_frame({**frame, "task": letter})
+        dataset.save_episode()
+    if dataset is None:
+        raise LatentFBError("episodes", "at least one episode", "none", "generate or load episodes first")
+    dataset.finalize()
+    return dataset
+
+
 def sample_waypoints(letter: str, rng: np.random.Generator) -> np.ndarray:
     """The letter's waypoints (K, 2) with random size, aspect, slant and jitter, shifted to start at 0."""
     points = np.array(WAYPOINTS[letter])
@@ -81,11 +131,10 @@ def sample_waypoints(letter: str, rng: np.random.Generator) -> np.ndarray:
 
 
 def write_stroke(
-    targets: np.ndarray, rng: np.random.Generator, action_noise: float
+    targets: np.ndarray, gain: float, rng: np.random.Generator | None, action_noise: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Drive the pen from (0, 0, PEN_UP) through `targets` (K, 3), then hold still: states, actions (T, 3)."""
-    gain = GAIN * rng.uniform(0.8, 1.2)
-    x = np.array([0.0, 0.0, PEN_UP])
+    """Drive the pen from `START` through `targets` (K, 3), then hold still: states, actions (T, 3)."""
+    x = START.copy()
     states, actions = [], []
     for target in targets:
         for _ in range(MAX_SEGMENT_STEPS):
@@ -93,7 +142,8 @@ def write_stroke(
                 break
             u = gain * (target - x)
             u *= min(1.0, MAX_STEP / np.linalg.norm(u))
-            u += action_noise * rng.standard_normal(3)
+            if action_noise > 0:
+                u += action_noise * rng.standard_normal(3)
             states.append(x.copy())
             actions.append(u)
             x = x + u
@@ -103,21 +153,31 @@ def write_stroke(
     return np.array(states), np.array(actions)
 
 
-def letter_episode(
-    letter: str, rng: np.random.Generator, action_noise: float = 0.002
-) -> tuple[np.ndarray, np.ndarray]:
+def letter_episode(letter: str, rng: np.random.Generator, action_noise: float = 0.002) -> tuple[np.ndarray, np.ndarray]:
     """One sample of `letter`: pen down at (0, 0), the stroke on the paper, pen up, stop."""
     check_letters([letter])
     xy = sample_waypoints(letter, rng)
+    return write_stroke(stroke_targets(xy), GAIN * rng.uniform(0.8, 1.2), rng, action_noise)
+
+
+def template_episode(letter: str) -> tuple[np.ndarray, np.ndarray]:
+    """The letter's noise-free template: canonical waypoints, nominal gain, no action noise (states,
+    actions (T, 3)). Its end point x_{T−1} + u_{T−1} and length T define the writing env's episode."""
+    check_letters([letter])
+    xy = np.array(WAYPOINTS[letter])
+    return write_stroke(stroke_targets(xy - xy[0]), GAIN, None, 0.0)
+
+
+def stroke_targets(xy: np.ndarray) -> np.ndarray:
+    """Pen targets (K + 1, 3): every waypoint on the paper, then lift at the last one."""
     stroke = np.concatenate([xy, np.full((len(xy), 1), PEN_DOWN)], axis=1)
-    lift = np.array([[*xy[-1], PEN_UP]])
-    return write_stroke(np.concatenate([stroke, lift]), rng, action_noise)
+    return np.concatenate([stroke, [[*xy[-1], PEN_UP]]])
 
 
 def episodes(
     letters: Sequence[str] | None = None, n_per_letter: int = 10, seed: int = 0
 ) -> Iterator[tuple[np.ndarray, np.ndarray, str]]:
-    """(states, actions, letter) for `datasets.writer.write_episodes`, letters interleaved."""
+    """(states, actions, letter) for `write_letter_episodes`, letters interleaved."""
     letters = check_letters(letters)
     if n_per_letter < 1:
         raise LatentFBError("n_per_letter", "an integer ≥ 1", repr(n_per_letter), "pass e.g. 10")
@@ -139,4 +199,4 @@ def write_letters_dataset(
     """A LeRobotDataset of synthetic letters at `root` (which must not exist yet)."""
     total = len(check_letters(letters)) * n_per_letter
     stream = tqdm(episodes(letters, n_per_letter, seed), "writing letters", total, disable=not progress)
-    return write_episodes(root, repo_id, fps, stream)
+    return write_letter_episodes(root, repo_id, fps, stream)
