@@ -85,16 +85,21 @@ def write_results(result: dict[str, Any], output_dir: Path) -> Path:
         f"- command: `{result['command']}`",
         f"- commit: {result['commit']}; wall time: {result['wall_seconds'] / 60:.1f} min "
         f"(training {result['train_seconds'] / 60:.1f} min)",
-        f"- machine: {m}",
+        f"- machine: {m['host']}, {m['platform']}, {m['cpu_count']} CPUs, GPU {m['gpu']}; Python {m['python']}, "
+        f"torch {m['torch']}, lerobot {m['lerobot']}",
         f"- data: {result['n_train_episodes']} scripted-expert demos (seeds 0…); evaluation: "
         f"{p['n_eval_episodes']} episodes per scale on seeds {result['episode_seeds'][0]}…"
         f"{result['episode_seeds'][-1]}, the same for every model and scale",
-        f"- training: lerobot-train, {p['steps']} steps, batch {p['batch_size']}, Adam lr {p['lr']}, "
-        f"training seeds {list(p['seeds'])}; S=16, hidden 256×256, 10 z-samples (latentfb)",
+        f"- training: `training.train_in_memory` (lerobot-train's policy, processors, optimizer preset and "
+        f"checkpoint format), {p['steps']} steps, batch {p['batch_size']}, Adam lr {p['lr']}, training seeds "
+        f"{list(p['seeds'])}; LatentFBConfig defaults (S=16, hidden 256×256, action std floor 0.05) and for "
+        f"latentfb only: {p['latentfb_overrides'] or 'none'}",
         "- cells: success at σ=0 / robustness AUC over σ ∈ "
         f"{result['noise_scales']}, in %, mean ± std over training seeds",
-        "",
     ]
+    if "report_command" in result:
+        lines.append(f"- this report was re-rendered from results.json by `{result['report_command']}`")
+    lines.append("")
     if "demo" in t:
         lines += ["## LatentFB(20) vs MDN(10)", "", "| model | success σ=0 | AUC |", "|---|---|---|"]
         for head, label in (("latentfb", "LatentFB(20)"), ("mdn", "MDN(10)")):

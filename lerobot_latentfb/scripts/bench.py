@@ -9,6 +9,7 @@ outputs/demo for the demo);
 datasets and checkpoints go to --work_dir and are reused when the command is rerun.
 """
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,6 +26,7 @@ class BenchConfig:
     preset: str = "quick"  # demo | quick | full
     output_dir: Path | None = None  # default benchmarks/fetchpush/<preset> (outputs/demo for the demo)
     work_dir: Path = Path("outputs/bench/fetchpush")  # datasets + checkpoints (reused on rerun)
+    report_only: bool = False  # rewrite RESULTS.md and the PNGs from an existing results.json, run nothing
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -35,7 +37,11 @@ def main(argv: list[str] | None = None) -> None:
         raise LatentFBError("preset", f"one of {sorted(PRESETS)}", repr(cfg.preset), "pass --preset=quick")
     default = Path("outputs/demo") if cfg.preset == "demo" else Path("benchmarks/fetchpush") / cfg.preset
     output_dir = cfg.output_dir or default
-    result = run_benchmark(cfg.preset, output_dir, cfg.work_dir / cfg.preset, shell_command())
+    if cfg.report_only:
+        result = json.loads((output_dir / "results.json").read_text())
+        result["report_command"] = shell_command()
+    else:
+        result = run_benchmark(cfg.preset, output_dir, cfg.work_dir / cfg.preset, shell_command())
     path = write_results(result, output_dir)
     print(path.read_text())
     print(f"report: {path}\nplots: {sorted(str(p) for p in output_dir.glob('*.png'))}")
