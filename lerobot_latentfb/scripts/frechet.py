@@ -1,0 +1,86 @@
+"""`latentfb-frechet`: Fig. 6 (§IV-F), latent Fréchet distance per time step of rollouts vs demos under noise.
+
+    latentfb-frechet --policy_paths='[outputs/mdn,outputs/mdn_fb,outputs/latentfb]' \\
+        --policy_names='[MDN,MDN+FB,MDN+FB+SW]' --env.type=writing --env.letter=a \\
+        --dataset.repo_id=local/letters --dataset.root=data/letters --noise_keys='[observation.state]' \\
+        --noise_scales='[0,0.1,0.2]' --plant_noise_scales='[0,0.1,0.2]' --n_episodes=20 --hold_demo_end=true \\
+        --output_dir=outputs/frechet/a
+
+Each policy's rollouts are compared with its own encoding of the demos (latent spaces differ per policy).
+On the writing env, `--noise_keys='[observation.state]'` perturbs the pen position but not the letter
+token. Writes frechet.json, frechet.md and frechet.png into --output_dir.
+"""
+
+import logging
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lerobot.configs import parser
+from lerobot.envs.configs import EnvConfig
+from lerobot.utils.import_utils import register_third_party_plugins
+
+import lerobot_latentfb  # noqa: F401  (registers the latentfb policy and the env types)
+from lerobot_latentfb.errors import LatentFBError
+from lerobot_latentfb.evaluation.frechet_report import write_frechet_report
+from lerobot_latentfb.evaluation.latent_frechet import evaluate_latent_frechet
+from lerobot_latentfb.scripts.analysis_args import DatasetArgs
+
+
+@dataclass
+class FrechetConfig:
+    """Flags of latentfb-frechet (LeRobot style: --env.type=..., lists as '[a,b]')."""
+
+    env: EnvConfig  # any single-task LeRobot env type: --env.type=writing | fetch_push ...
+    dataset: DatasetArgs  # the demos the policies were trained on
+    policy_paths: list[str] = field(default_factory=list)  # latentfb skill-head checkpoints
+    policy_names: list[str] | None = None  # report labels, one per path (default: run folder names)
+    noise_scales: list[float] = field(default_factory=lambda: [0.0, 0.1, 0.2])  # observation σ, × training std
+    plant_noise_scales: list[float] = field(default_factory=lambda: [0.0, 0.1, 0.2])  # action σ, × action std
+    noise_keys: list[str] | None = None  # observation keys to perturb (default: all state/env-state inputs)
+    demo_task: str | None = None  # default: the env's task if the dataset has it (writing: the letter), else all
+    hold_demo_end: bool = False  # extend demos that end at rest to the rollout length
+    n_episodes: int = 10  # per scale, the same seeds at every scale and for every policy
+    seed: int = 1000
+    batch_size: int = 10
+    use_async_envs: bool = False
+    device: str | None = None
+    output_dir: Path = Path("outputs/frechet")
+
+
+@parser.wrap()
+def run(cfg: FrechetConfig) -> dict:
+    result = evaluate_latent_frechet(
+        cfg.policy_paths,
+        cfg.env,
+        cfg.dataset.repo_id,
+        cfg.dataset.root,
+        cfg.noise_scales,
+        cfg.plant_noise_scales,
+        policy_names=cfg.policy_names,
+        n_episodes=cfg.n_episodes,
+        seed=cfg.seed,
+        noise_keys=cfg.noise_keys,
+        demo_task=cfg.demo_task,
+        hold_demo_end=cfg.hold_demo_end,
+        batch_size=cfg.batch_size,
+        use_async_envs=cfg.use_async_envs,
+        device=cfg.device,
+    )
+    paths = write_frechet_report(result, cfg.output_dir)
+    logging.info("Wrote %s", ", ".join(str(p) for p in paths.values()))
+    print(paths["md"].read_text())
+    return result
+
+
+def main() -> None:
+    logging.basicConfig(level=logging.INFO)
+    register_third_party_plugins()  # other plugins' env types, as lerobot-eval does
+    try:
+        run()
+    except LatentFBError as e:  # bad input: one clear line, no traceback
+        sys.exit(f"error: {e}")
+
+
+if __name__ == "__main__":
+    main()
