@@ -52,8 +52,11 @@ class SkillHead(nn.Module):
             "kl_delta": config.kl_delta_weight,
         }
 
-        # q(z|o): mean and (variational only) raw std from the trunk features.
-        self.encoder = nn.Linear(feature_dim, 2 * s if self.variational else s)
+        # q(z|o): mean μ(o) and (variational only) the raw std from the trunk features; two layers, so that
+        # execution computes the mean alone.
+        self.encoder = nn.Linear(feature_dim, s)
+        if self.variational:
+            self.encoder_raw_std = nn.Linear(feature_dim, s)
         self.switcher = nn.Linear(s, c)  # f_switcher: one linear layer on z (paper's FetchPush setup)
         self.action_std = nn.Linear(s, c * a)  # σ_u(z, c)
         if self.feedback:
@@ -70,11 +73,10 @@ class SkillHead(nn.Module):
     # --- the model's distributions -------------------------------------------------------------------
     def encode(self, h: Tensor) -> tuple[Tensor, Tensor | None]:
         """q(z|o) = N(mean, std²); std is None for the deterministic (non-SW) heads."""
-        out = self.encoder(h)
+        mean = self.encoder(h)
         if not self.variational:
-            return out, None
-        mean, raw_std = out.chunk(2, dim=-1)
-        return mean, eq.positive_std(raw_std, self.floor)
+            return mean, None
+        return mean, eq.positive_std(self.encoder_raw_std(h), self.floor)
 
     def components(self, z: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """Log skill prior log p(δ|z) (..., C), component means and stds (..., C, A)."""
@@ -137,7 +139,7 @@ class SkillHead(nn.Module):
         if sample and self.variational:
             mean, std = self.encode(h)
             return mean + std * torch.randn_like(mean)
-        return self.encoder(h)[..., : self.latent_dim]  # the mean half; no std needed
+        return self.encoder(h)
 
     def act(
         self, h: Tensor, sample_latent: bool, skill_selection: str, sample_action: bool

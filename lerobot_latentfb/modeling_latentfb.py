@@ -1,5 +1,6 @@
 """LatentFBPolicy: a thin LeRobot policy over the core `LatentFB` module (backbone + head)."""
 
+import math
 from collections import deque
 
 import torch
@@ -87,7 +88,7 @@ class LatentFBPolicy(PreTrainedPolicy):
 
     def _check_finite(self, batch: dict[str, Tensor], obs: Tensor) -> None:
         """One check on the concatenated observation (the hot path); the key is found only on failure."""
-        if torch.isfinite(obs).all():
+        if math.isfinite(obs.sum().item()):  # one reduction; any NaN/inf makes the sum non-finite
             return
         for key in self.config.state_keys:
             bad = (~torch.isfinite(batch[key])).sum().item()

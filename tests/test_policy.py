@@ -52,6 +52,7 @@ def test_gradients_reach_every_parameter_group():
     head = policy.model.head
     groups = {
         "encoder": head.encoder.weight,
+        "encoder_std": head.encoder_raw_std.weight,
         "trunk": policy.model.backbone.trunk[0].weight,
         "decoder": head.decoder[0].weight,
         "decoder_std": head.decoder_raw_std,
