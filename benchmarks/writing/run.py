@@ -1,0 +1,242 @@
+"""Writing benchmark (§IV-E, Fig. 4; §IV-F, Fig. 6): MDN vs LatentFB (MDN+FB+SW) on synthetic letters.
+
+    HF_HUB_OFFLINE=1 .venv/bin/python benchmarks/writing/run.py [--steps 4000] [--work outputs/bench_writing]
+
+synthetic letters (one-hot letter token) → train both heads with `train_in_memory` (same data, seed,
+steps) → per letter, `evaluate_latent_frechet` on `--env.type=writing` with matched episode seeds under
+observation noise (pen position only) and plant noise → skills per letter from the posterior
+segmentation of the demos (`skill_stats.usage_by_task`) → RESULTS.md + results.png next to this file.
+"""
+
+import argparse
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import datasets
+import matplotlib
+import numpy as np
+import torch
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+from lerobot_latentfb.configuration_latentfb import LatentFBConfig
+from lerobot_latentfb.datasets import letters
+from lerobot_latentfb.envs.writing import WritingEnvConfig
+from lerobot_latentfb.evaluation.fetchpush_bench import LATENTFB_TUNED
+from lerobot_latentfb.evaluation.latent_frechet import evaluate_latent_frechet
+from lerobot_latentfb.evaluation.latents import encode_episodes, load_checkpoint
+from lerobot_latentfb.evaluation.robustness import machine_info
+from lerobot_latentfb.evaluation.skill_stats import usage_by_task
+from lerobot_latentfb.training import train_in_memory
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+HERE = Path(__file__).parent
+LETTERS = ("a", "m", "o", "q")  # the letters of Fig. 6
+# name: (head, extra config); LatentFB uses the FetchPush benchmark's tuned loss weights, unchanged here
+POLICIES = {"MDN": ("mdn", {}), "LatentFB": ("latentfb", LATENTFB_TUNED)}
+MODEL = {"n_skills": 10, "latent_dim": 8, "hidden_dims": (128, 128), "optimizer_lr": 1e-3, "device": "cpu"}
+OBS_SCALES = (0.0, 0.05, 0.1)  # × pen-position std of the training data (≈ 0.5 x-heights)
+PLANT_SCALES = (0.0, 0.5, 1.0)  # × displacement std of the training data
+EVAL_SEED = 200_000
+
+
+def train(work: Path, steps: int, n_per_letter: int) -> tuple[LeRobotDataset, dict[str, Path]]:
+    letters.write_letters_dataset(work / "data", "local/letters", LETTERS, n_per_letter, seed=0, progress=False)
+    dataset = LeRobotDataset("local/letters", root=work / "data")
+    paths = {}
+    for name, (head, extra) in POLICIES.items():
+        config = LatentFBConfig(head=head, **MODEL, **extra)
+        paths[name] = train_in_memory(config, dataset, steps, 256, seed=0, output_dir=work / name, progress=False)
+    return dataset, paths
+
+
+def skills_per_letter(path: Path, dataset: LeRobotDataset) -> dict[str, int]:
+    """Distinct skills of the posterior segmentation q(δ|z,u) over all demos of each letter."""
+    checkpoint = load_checkpoint(path, "cpu")
+    episodes = encode_episodes(checkpoint, dataset, "posterior", progress=False)
+    names, usage = usage_by_task([e.skills for e in episodes], [e.task for e in episodes], MODEL["n_skills"])
+    return {task: int((row > 0).sum()) for task, row in zip(names, usage, strict=True)}
+
+
+def header(args: argparse.Namespace, seconds: float, load: tuple[float, ...]) -> list[str]:
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    dirty = subprocess.run(
+        ["git", "status", "--porcelain", "--", "lerobot_latentfb", str(HERE)], capture_output=True, text=True
+    )
+    m = machine_info()
+    return [
+        "# Writing benchmark: MDN vs LatentFB on synthetic letters (§IV-E, §IV-F)",
+        "",
+        f"Command: `{shlex.join(sys.argv)}`  ",
+        f"Commit: {commit}{' (with uncommitted changes)' if dirty.stdout.strip() else ''}  ",
+        f"Machine: {m['host']}, {m['platform']}, {m['cpu_count']} CPUs (load average {load[0]:.1f} at start: "
+        f"shared with other jobs), GPU {m['gpu'] or 'none'}; torch {m['torch']}, lerobot {m['lerobot']}  ",
+        f"Wall time: {seconds:.0f} s",
+        "",
+        f"Data: synthetic letters {', '.join(LETTERS)} ({args.n_per_letter} samples each, seed 0; "
+        "`datasets/letters.py`, not the UCI recordings), state = pen position ⊕ one-hot letter. Models: "
+        f"{MODEL['n_skills']} skills, latent {MODEL['latent_dim']}, MLP {MODEL['hidden_dims']}, {args.steps} "
+        f"steps of batch 256, lr {MODEL['optimizer_lr']}, training seed 0 (one model per head). LatentFB loss "
+        f"weights {LATENTFB_TUNED}. Eval: `--env.type=writing` (episode = template length + 25 steps), "
+        f"{args.n_episodes} episodes per letter and scale, seeds {EVAL_SEED}+, deterministic execution "
+        "(mean latent, argmax skill, mean action), so at σ = 0 all episodes of a letter coincide.",
+        "",
+    ]
+
+
+def tables(results: dict[str, dict], skills: dict[str, dict[str, int]]) -> list[str]:
+    o, p = OBS_SCALES[-1], PLANT_SCALES[-1]
+    lines = [
+        "## Task completion",
+        "",
+        "Success: the pen ends within 0.6 of the template's end point (coarse: an `o` ends where it starts). "
+        "Final displacement: mean ‖u‖ over the last 10 steps (demos: 0, they end at rest; the paper's 'stops "
+        "appropriately').",
+        "",
+        f"| letter | policy | success σ=0 | final displ. σ=0 | success obs σ={o:g} | final displ. obs σ={o:g} "
+        f"| success plant σ={p:g} | final displ. plant σ={p:g} |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for letter, result in results.items():
+        for name, r in result["policies"].items():
+            ob, pl = r["observation"], r["plant"]
+            lines.append(
+                f"| {letter} | {name} | {100 * ob['success'][0]:.0f}% | {ob['final_displacement'][0]:.4f} | "
+                f"{100 * ob['success'][-1]:.0f}% | {ob['final_displacement'][-1]:.4f} | "
+                f"{100 * pl['success'][-1]:.0f}% | {pl['final_displacement'][-1]:.4f} |"
+            )
+    lines += [
+        "",
+        "## Latent Fréchet distance (Fig. 6)",
+        "",
+        "Per time step, squared Fréchet distance between Gaussians of the rollout latents and of the policy's "
+        "OWN encoding of the letter's demos (held at their final, resting latent after they end); mean over "
+        "steps ÷ tr Σ of that policy's demo latents (latent spaces differ per policy, so raw values are not "
+        "comparable across policies; raw means in brackets).",
+        "",
+        f"| letter | policy | σ=0 | obs σ={o:g} | plant σ={p:g} |",
+        "|---|---|---|---|---|",
+    ]
+    for letter, result in results.items():
+        for name, r in result["policies"].items():
+            cells = [
+                f"{s['frechet_mean_relative'][i]:.3g} [{s['frechet_mean'][i]:.3g}]"
+                for s, i in ((r["observation"], 0), (r["observation"], -1), (r["plant"], -1))
+            ]
+            lines.append(f"| {letter} | {name} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "## Skills",
+        "",
+        "Posterior segmentation q(δ|z,u) of the demos (`skill_stats`): distinct skills over all demos of the "
+        "letter, and per demo episode (mean); executed skills (argmax p(δ|z)) per rollout episode at σ = 0.",
+        "",
+        "| letter | policy | skills over the letter's demos | per demo | executed per rollout σ=0 |",
+        "|---|---|---|---|---|",
+    ]
+    for letter, result in results.items():
+        for name, r in result["policies"].items():
+            executed = r["observation"]["skills_used"][0]
+            lines.append(
+                f"| {letter} | {name} | {skills[name][letter]} | {r['demo_skills_used']:.1f} | {executed:.1f} |"
+            )
+    return lines
+
+
+def comparison(results: dict[str, dict]) -> list[str]:
+    """How often LatentFB beats MDN, per metric, over the letters (computed, not written by hand)."""
+
+    def count(metric) -> str:
+        wins = sum(metric(r["policies"]["LatentFB"]) < metric(r["policies"]["MDN"]) for r in results.values())
+        return f"{wins}/{len(results)}"
+
+    return [
+        "",
+        "## LatentFB vs MDN (letters where LatentFB is lower)",
+        "",
+        f"- final displacement at σ=0: {count(lambda r: r['observation']['final_displacement'][0])}",
+        f"- relative latent Fréchet at the largest observation noise: "
+        f"{count(lambda r: r['observation']['frechet_mean_relative'][-1])}",
+        f"- relative latent Fréchet at the largest plant noise: "
+        f"{count(lambda r: r['plant']['frechet_mean_relative'][-1])}",
+        f"- failures at σ=0 (1 − success): {count(lambda r: 1 - r['observation']['success'][0])}",
+        "",
+        "## Shortfalls",
+        "",
+        "- Synthetic letters from a switching P-controller (not the UCI human recordings), one training seed, "
+        "short training on a shared 2-core CPU: differences between single models are anecdotal.",
+        "- The paper's MDN baseline uses an MLP + LSTM encoder; both models here use the same single-frame MLP.",
+        "- Success is a coarse end-point test; it does not score the letter's shape.",
+        "- Fréchet distances are squared distances of Gaussian fits with few rollout episodes; at σ = 0 the "
+        "deterministic rollouts coincide, so the rollout covariance there is zero.",
+        "",
+    ]
+
+
+def plot(results: dict[str, dict], path: Path) -> None:
+    """Relative latent Fréchet per time step at σ = 0 (dashed) and the largest σ, per letter and sweep."""
+    fig, axes = plt.subplots(2, len(results), figsize=(3.2 * len(results), 5.5), sharex="col", squeeze=False)
+    for col, (letter, result) in enumerate(results.items()):
+        for row, sweep in enumerate(("observation", "plant")):
+            ax = axes[row][col]
+            for k, (name, r) in enumerate(result["policies"].items()):
+                s, colour = r[sweep], f"C{k}"
+                for i, style in ((0, "--"), (-1, "-")):
+                    curve = np.maximum(np.asarray(s["frechet"][i]) / r["demo_latent_variance"], 1e-6)
+                    ax.plot(curve, style, color=colour, label=f"{name} σ={s['scales'][i]:g}")
+            ax.set(yscale="log", title=f"'{letter}', {sweep} noise", xlabel="time step" if row else None)
+            ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("Fréchet / tr Σ_demo")
+    axes[1][0].set_ylabel("Fréchet / tr Σ_demo")
+    axes[0][-1].legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=4000)
+    parser.add_argument("--n_per_letter", type=int, default=30)
+    parser.add_argument("--n_episodes", type=int, default=10)
+    parser.add_argument("--work", type=Path, default=Path("outputs/bench_writing"))
+    args = parser.parse_args()
+    datasets.disable_progress_bars()
+    torch.set_num_threads(1)  # the machine is shared; one core for this job
+    start, load = time.perf_counter(), os.getloadavg()
+    shutil.rmtree(args.work, ignore_errors=True)
+    dataset, paths = train(args.work, args.steps, args.n_per_letter)
+    results = {
+        letter: evaluate_latent_frechet(
+            list(paths.values()),
+            WritingEnvConfig(letter=letter),
+            "local/letters",
+            args.work / "data",
+            OBS_SCALES,
+            PLANT_SCALES,
+            policy_names=list(paths),
+            n_episodes=args.n_episodes,
+            seed=EVAL_SEED,
+            noise_keys=["observation.state"],  # the pen position; the letter token stays clean
+            hold_demo_end=True,  # the letters end at rest (HOLD_STEPS), so holding their last latent is exact
+            batch_size=args.n_episodes,
+            progress=False,
+        )
+        for letter in LETTERS
+    }
+    skills = {name: skills_per_letter(path, dataset) for name, path in paths.items()}
+    lines = header(args, time.perf_counter() - start, load) + tables(results, skills) + comparison(results)
+    lines += ["![relative latent Fréchet per time step](results.png)", ""]
+    plot(results, HERE / "results.png")
+    (HERE / "RESULTS.md").write_text("\n".join(lines))
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
