@@ -17,7 +17,7 @@ import datasets
 from lerobot_latentfb.datasets.character_trajectories import write_character_dataset
 from lerobot_latentfb.datasets.letters import write_letters_dataset
 from lerobot_latentfb.errors import LatentFBError
-from lerobot_latentfb.scripts.analysis_args import parse
+from lerobot_latentfb.scripts.cli import parse
 
 SOURCES = ("letters", "uci")
 
