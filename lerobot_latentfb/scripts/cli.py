@@ -1,11 +1,13 @@
 """Shared command-line plumbing of the latentfb-* commands."""
 
+import logging
 import sys
 from collections.abc import Callable
 from pathlib import Path
 
 import datasets
 import draccus
+from lerobot.utils.import_utils import register_third_party_plugins
 
 from lerobot_latentfb.errors import LatentFBError
 
@@ -33,3 +35,14 @@ def report_main[T](config_class: type[T], run: Callable[[T], dict[str, Path]], a
         sys.exit(f"error: {e}")
     print(paths["md"].read_text())
     print("wrote " + ", ".join(str(p) for p in paths.values()))
+
+
+def lerobot_main(run: Callable[[], object]) -> None:
+    """Entry point of a `@parser.wrap()` command: log, import other LeRobot plugins (their policy and
+    env types), run; a bad input exits with one line, no traceback."""
+    logging.basicConfig(level=logging.INFO)
+    register_third_party_plugins()
+    try:
+        run()
+    except LatentFBError as e:
+        sys.exit(f"error: {e}")

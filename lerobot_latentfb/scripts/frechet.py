@@ -12,19 +12,17 @@ token. Writes frechet.json, frechet.md and frechet.png into --output_dir.
 """
 
 import logging
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from lerobot.configs import parser
 from lerobot.envs.configs import EnvConfig
-from lerobot.utils.import_utils import register_third_party_plugins
 
 import lerobot_latentfb  # noqa: F401  (registers the latentfb policy and the env types)
-from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.frechet_report import write_frechet_report
 from lerobot_latentfb.evaluation.latent_frechet import evaluate_latent_frechet
 from lerobot_latentfb.scripts.analysis_args import DatasetArgs
+from lerobot_latentfb.scripts.cli import lerobot_main
 
 
 @dataclass
@@ -74,12 +72,7 @@ def run(cfg: FrechetConfig) -> dict:
 
 
 def main() -> None:
-    logging.basicConfig(level=logging.INFO)
-    register_third_party_plugins()  # other plugins' env types, as lerobot-eval does
-    try:
-        run()
-    except LatentFBError as e:  # bad input: one clear line, no traceback
-        sys.exit(f"error: {e}")
+    lerobot_main(run)
 
 
 if __name__ == "__main__":

@@ -9,18 +9,16 @@ Writes robustness.json, robustness.md and robustness.png into --output_dir.
 """
 
 import logging
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from lerobot.configs import parser
 from lerobot.envs.configs import EnvConfig
-from lerobot.utils.import_utils import register_third_party_plugins
 
 import lerobot_latentfb  # noqa: F401  (registers the latentfb policy and the fetch_push env)
-from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.report import write_report
 from lerobot_latentfb.evaluation.robustness import evaluate_robustness
+from lerobot_latentfb.scripts.cli import lerobot_main
 
 PAPER_SCALES = [0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3]  # the paper's FetchPush sweep (AUC over 0–0.3)
 
@@ -65,12 +63,7 @@ def run(cfg: RobustnessConfig) -> dict:
 
 
 def main() -> None:
-    logging.basicConfig(level=logging.INFO)
-    register_third_party_plugins()  # other plugins' policy / env types, as lerobot-eval does
-    try:
-        run()
-    except LatentFBError as e:  # bad input: one clear line, no traceback
-        sys.exit(f"error: {e}")
+    lerobot_main(run)
 
 
 if __name__ == "__main__":
