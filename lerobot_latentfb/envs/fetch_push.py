@@ -6,7 +6,6 @@ The paper's variant: observation = the 25-d `observation` with the 3-d `desired_
 
 from __future__ import annotations
 
-import functools
 import os
 from dataclasses import dataclass, field
 from typing import Any
@@ -17,6 +16,7 @@ from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
+from lerobot_latentfb.envs.vector import single_task_vector_env
 from lerobot_latentfb.errors import LatentFBError
 
 KNOWN_TASKS = ("FetchPush-v4", "FetchPushDense-v4")  # sparse / dense reward; same dynamics and success
@@ -186,18 +186,6 @@ class FetchPushEnvConfig(EnvConfig):
             "height": self.visualization_height,
         }
 
-    def create_envs(
-        self, n_envs: int, use_async_envs: bool = False
-    ) -> dict[str, dict[int, gym.vector.VectorEnv]]:
+    def create_envs(self, n_envs: int, use_async_envs: bool = False) -> dict[str, dict[int, gym.vector.VectorEnv]]:
         """{'fetch_push': {0: VectorEnv}}, the single-task shape lerobot-eval iterates over."""
-        if n_envs < 1:
-            raise LatentFBError("n_envs", "an integer >= 1", str(n_envs), "pass --eval.batch_size=1 or more")
-        # A partial of a module-level function pickles by reference into forkserver workers.
-        env_fns = [functools.partial(make_fetch_push_env, **self.gym_kwargs) for _ in range(n_envs)]
-        # SAME_STEP: the terminal step's info arrives in info["final_info"], which lerobot-eval reads first.
-        kwargs: dict[str, Any] = {"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}
-        if use_async_envs and n_envs > 1:
-            vec: gym.vector.VectorEnv = gym.vector.AsyncVectorEnv(env_fns, context="forkserver", **kwargs)
-        else:
-            vec = gym.vector.SyncVectorEnv(env_fns, **kwargs)
-        return {self.type: {0: vec}}
+        return single_task_vector_env(self.type, make_fetch_push_env, self.gym_kwargs, n_envs, use_async_envs)

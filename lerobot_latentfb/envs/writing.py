@@ -14,7 +14,6 @@ FetchPush, because lerobot-eval counts a success at ANY step). `info["final_disp
 
 from __future__ import annotations
 
-import functools
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -26,6 +25,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 
 from lerobot_latentfb.datasets.letters import FPS, LETTERS, PEN_DOWN, PEN_UP, one_hot, template_episode
+from lerobot_latentfb.envs.vector import single_task_vector_env
 from lerobot_latentfb.errors import LatentFBError
 
 STATE_KEY, TOKEN_KEY = "agent_pos", "environment_state"  # raw keys → observation.state / .environment_state
@@ -191,13 +191,4 @@ class WritingEnvConfig(EnvConfig):
 
     def create_envs(self, n_envs: int, use_async_envs: bool = False) -> dict[str, dict[int, gym.vector.VectorEnv]]:
         """{'writing': {0: VectorEnv}}, the single-task shape lerobot-eval iterates over."""
-        if n_envs < 1:
-            raise LatentFBError("n_envs", "an integer >= 1", str(n_envs), "pass --eval.batch_size=1 or more")
-        env_fns = [functools.partial(make_writing_env, **self.gym_kwargs) for _ in range(n_envs)]
-        # SAME_STEP: the terminal step's info arrives in info["final_info"], which lerobot-eval reads first.
-        kwargs: dict[str, Any] = {"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}
-        if use_async_envs and n_envs > 1:
-            vec: gym.vector.VectorEnv = gym.vector.AsyncVectorEnv(env_fns, context="forkserver", **kwargs)
-        else:
-            vec = gym.vector.SyncVectorEnv(env_fns, **kwargs)
-        return {self.type: {0: vec}}
+        return single_task_vector_env(self.type, make_writing_env, self.gym_kwargs, n_envs, use_async_envs)
