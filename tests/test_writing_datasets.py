@@ -144,3 +144,28 @@ def test_writing_data_command(tmp_path, velocities):
     assert dataset.num_episodes == 4 and dataset.fps == 100
     with pytest.raises(SystemExit, match="error: mat_path"):
         writing_data.main([f"--root={tmp_path / 'x'}", "--source=uci"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("source", ["synthetic", "uci"])
+def test_lerobot_train_trains_on_writing_datasets_with_the_history_encoder(source, tmp_path, velocities):
+    """Both writing datasets train under a real `lerobot-train`, with the paper's LSTM history encoder."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = tmp_path / "data"
+    if source == "synthetic":
+        letters.write_letters_dataset(root, "local/w", ["a", "o"], n_per_letter=2, seed=1)
+    else:
+        ct.write_character_dataset(make_mat(tmp_path / "m.mat", velocities, [1, 2, 1, 2]), root, "local/w")
+    cmd = [
+        str(Path(sys.executable).with_name("lerobot-train")), "--policy.type=latentfb", "--policy.n_obs_steps=4",
+        "--policy.n_skills=4", "--policy.device=cpu", "--dataset.repo_id=local/w", f"--dataset.root={root}",
+        f"--output_dir={tmp_path / 'run'}", "--steps=3", "--batch_size=8", "--save_freq=3", "--num_workers=0",
+        "--wandb.enable=false",
+    ]  # fmt: skip
+    result = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"}, timeout=300)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert (tmp_path / "run" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
