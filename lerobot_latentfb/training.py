@@ -10,22 +10,31 @@ checkpoint written here loads exactly like a `lerobot-train` one.
 import json
 from pathlib import Path
 
+import numpy as np
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.utils.feature_utils import dataset_to_policy_features
 from tqdm import tqdm
 
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
+from lerobot_latentfb.history import history_indices
 from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
 from lerobot_latentfb.processor_latentfb import make_latentfb_pre_post_processors
 
 
-def normalised_frames(dataset: LeRobotDataset, preprocess) -> dict[str, torch.Tensor]:
-    """Every frame's state inputs and action, through the policy preprocessor (normalised)."""
+def normalised_frames(dataset: LeRobotDataset, preprocess, n_obs_steps: int = 1) -> dict[str, torch.Tensor]:
+    """Every frame's state inputs and action, through the policy preprocessor (normalised); with
+    `n_obs_steps` > 1 each observation is the (n_obs_steps, D) history ending at that frame."""
     keys = [k for k in dataset.meta.features if k.startswith("observation.") or k == "action"]
     columns = dataset.hf_dataset.with_format("torch")
-    normalised = preprocess({k: torch.stack(list(columns[k])).float() for k in keys})
-    return {k: normalised[k] for k in keys}  # the pipeline also adds non-tensor bookkeeping entries
+    episode_index = np.asarray(dataset.hf_dataset["episode_index"])
+    order = np.lexsort((np.asarray(dataset.hf_dataset["frame_index"]), episode_index))
+    normalised = preprocess({k: torch.stack(list(columns[k])).float()[order] for k in keys})
+    frames = {k: normalised[k] for k in keys}  # the pipeline also adds non-tensor bookkeeping entries
+    if n_obs_steps > 1:
+        window = torch.from_numpy(history_indices(episode_index[order], n_obs_steps))
+        frames = {k: v[window] if k != "action" else v for k, v in frames.items()}
+    return frames
 
 
 def train_in_memory(
@@ -44,7 +53,7 @@ def train_in_memory(
     config.output_features = {"action": features["action"]}
     policy = LatentFBPolicy(config)
     preprocess, postprocess = make_latentfb_pre_post_processors(config, dataset_stats=dataset.meta.stats)
-    frames = normalised_frames(dataset, preprocess)
+    frames = normalised_frames(dataset, preprocess, config.n_obs_steps)
     n = len(frames["action"])
     optimizer_cfg = config.get_optimizer_preset()
     optimizer = optimizer_cfg.build(policy.get_optim_params())

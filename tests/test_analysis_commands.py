@@ -136,3 +136,10 @@ def test_trajectory_views():
     assert trajectory_views([f"s{i}" for i in range(5)], None) == []
     with pytest.raises(LatentFBError, match="xy_dims"):
         trajectory_views(["x", "y", "z"], [0, 3])
+
+
+def test_history_indices_repeat_each_episodes_first_frame():
+    from lerobot_latentfb.history import history_indices
+
+    window = history_indices(np.array([0, 0, 0, 1, 1]), n_steps=3)
+    np.testing.assert_array_equal(window, [[0, 0, 0], [0, 0, 1], [0, 1, 2], [3, 3, 3], [3, 3, 4]])

@@ -62,3 +62,21 @@ def test_in_memory_training_writes_a_lerobot_checkpoint(switching_dataset, tmp_p
     torch.testing.assert_close(pre({"observation.state": mean})["observation.state"], torch.zeros(1, 2))
     action = post(policy.select_action(pre({"observation.state": mean})))
     assert action.shape == (1, 2) and torch.isfinite(action).all()
+
+
+def test_in_memory_training_builds_histories_for_the_lstm_backbone(switching_dataset, tmp_path):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_latentfb import LatentFBConfig
+    from lerobot_latentfb.processor_latentfb import make_latentfb_pre_post_processors
+    from lerobot_latentfb.training import normalised_frames, train_in_memory
+
+    dataset = LeRobotDataset("local/switching", root=switching_dataset)
+    config = LatentFBConfig(head="latentfb", n_skills=3, latent_dim=4, hidden_dims=(16,), n_obs_steps=3, device="cpu")
+    ckpt = train_in_memory(config, dataset, steps=3, batch_size=16, seed=0, output_dir=tmp_path, progress=False)
+    assert LatentFBPolicy.from_pretrained(ckpt).model.backbone.history is not None
+    pre, _ = make_latentfb_pre_post_processors(config, dataset_stats=dataset.meta.stats)
+    flat, history = normalised_frames(dataset, pre), normalised_frames(dataset, pre, n_obs_steps=3)
+    assert history["observation.state"].shape == (len(flat["action"]), 3, 2)
+    torch.testing.assert_close(history["observation.state"][:, -1], flat["observation.state"])  # current frame last
+    torch.testing.assert_close(history["observation.state"][0, 0], flat["observation.state"][0])  # padded at start

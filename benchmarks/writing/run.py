@@ -40,7 +40,10 @@ HERE = Path(__file__).parent
 LETTERS = ("a", "m", "o", "q")  # the letters of Fig. 6
 # name: (head, extra config); LatentFB uses the FetchPush benchmark's tuned loss weights, unchanged here
 POLICIES = {"MDN": ("mdn", {}), "LatentFB": ("latentfb", LATENTFB_TUNED)}
-MODEL = {"n_skills": 10, "latent_dim": 8, "hidden_dims": (128, 128), "optimizer_lr": 1e-3, "device": "cpu"}
+# n_obs_steps 4: the paper encodes the writing history with an LSTM (both heads share the encoder).
+MODEL = {
+    "n_skills": 10, "latent_dim": 8, "hidden_dims": (128, 128), "n_obs_steps": 4, "optimizer_lr": 1e-3, "device": "cpu"
+}  # fmt: skip
 OBS_SCALES = (0.0, 0.05, 0.1)  # × pen-position std of the training data (≈ 0.5 x-heights)
 PLANT_SCALES = (0.0, 0.5, 1.0)  # × displacement std of the training data
 EVAL_SEED = 200_000
@@ -81,7 +84,8 @@ def header(args: argparse.Namespace, seconds: float, load: tuple[float, ...]) ->
         "",
         f"Data: synthetic letters {', '.join(LETTERS)} ({args.n_per_letter} samples each, seed 0; "
         "`datasets/letters.py`, not the UCI recordings), state = pen position ⊕ one-hot letter. Models: "
-        f"{MODEL['n_skills']} skills, latent {MODEL['latent_dim']}, MLP {MODEL['hidden_dims']}, {args.steps} "
+        f"{MODEL['n_skills']} skills, latent {MODEL['latent_dim']}, MLP {MODEL['hidden_dims']} + LSTM over the last "
+        f"{MODEL['n_obs_steps']} frames, {args.steps} "
         f"steps of batch 256, lr {MODEL['optimizer_lr']}, training seed 0 (one model per head). LatentFB loss "
         f"weights {LATENTFB_TUNED}. Eval: `--env.type=writing` (episode = template length + 25 steps), "
         f"{args.n_episodes} episodes per letter and scale, seeds {EVAL_SEED}+, deterministic execution "

@@ -96,13 +96,6 @@ def check_latent_policy(name: str, ckpt: Path) -> None:
             found,
             "compare the skill heads (MDN, MDN+FB, MDN+FB+SW), as Fig. 6 does",
         )
-    if cfg.n_obs_steps != 1:
-        raise LatentFBError(
-            f"policy {name!r} n_obs_steps",
-            "1 (demos are encoded frame by frame)",
-            repr(cfg.n_obs_steps),
-            "evaluate a single-frame policy",
-        )
 
 
 def select_demos(

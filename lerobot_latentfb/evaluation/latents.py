@@ -19,6 +19,7 @@ from tqdm import tqdm
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.loading import resolve_checkpoint
+from lerobot_latentfb.history import history_indices
 from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
 
 SOURCES = ("posterior", "prior")
@@ -117,10 +118,14 @@ def encode_episodes(
     columns = {key: value[order] for key, value in columns.items()}
     episode_index, task_index = episode_index[order], np.asarray(hf["task_index"])[order]
 
+    inputs = columns
+    if config.n_obs_steps > 1:  # a history policy reads each frame with its n_obs_steps − 1 predecessors
+        window = history_indices(episode_index, config.n_obs_steps)
+        inputs = {key: value[window] if key != ACTION else value for key, value in columns.items()}
     z, skills, actions = [], [], []
     starts = range(0, len(episode_index), batch_size)
     for start in tqdm(starts, desc=f"inferring skills ({source})", disable=not progress):
-        batch = {key: torch.from_numpy(value[start : start + batch_size]) for key, value in columns.items()}
+        batch = {key: torch.from_numpy(value[start : start + batch_size]) for key, value in inputs.items()}
         batch = checkpoint.preprocessor(batch)
         inference = policy.infer_skills(batch, use_actions=source == "posterior")
         z.append(inference.z.cpu().numpy())
@@ -128,10 +133,7 @@ def encode_episodes(
         actions.append(batch[ACTION].cpu().numpy())
     z, skills, actions = np.concatenate(z), np.concatenate(skills), np.concatenate(actions)
 
-    tasks = {
-        int(i): str(t)
-        for t, i in zip(dataset.meta.tasks.index, dataset.meta.tasks["task_index"], strict=True)
-    }
+    tasks = {int(i): str(t) for t, i in zip(dataset.meta.tasks.index, dataset.meta.tasks["task_index"], strict=True)}
     states = np.concatenate([columns[k] for k in config.state_keys], axis=1)
     episodes = []
     for e in np.unique(episode_index):
