@@ -143,3 +143,19 @@ def test_history_indices_repeat_each_episodes_first_frame():
 
     window = history_indices(np.array([0, 0, 0, 1, 1]), n_steps=3)
     np.testing.assert_array_equal(window, [[0, 0, 0], [0, 0, 1], [0, 1, 2], [3, 3, 3], [3, 3, 4]])
+
+
+def test_skills_over_rollouts_in_an_env(workspace, capsys):
+    """--source=rollout: the skills Algorithm 1 executes in a LeRobot env (here the writing env)."""
+    out = workspace / "rollout_skills"
+    skills.main([f"--policy.path={workspace / 'latentfb'}", "--policy.device=cpu", "--source=rollout",
+                 "--env.type=writing", "--env.letter=a", "--n_episodes=2", f"--output_dir={out}"])  # fmt: skip
+    report = json.loads((out / "skills.json").read_text())
+    assert report["n_episodes"] == 2 and report["n_steps"] > 0
+    assert all(0 <= s < N_SKILLS for s in report["skills_used_overall"])
+    assert "rollouts in writing" in capsys.readouterr().out
+
+
+def test_rollout_source_needs_an_env(workspace):
+    with pytest.raises(SystemExit, match="env: expected --env"):
+        skills.main([f"--policy.path={workspace / 'latentfb'}", "--source=rollout"])

@@ -39,7 +39,13 @@ from lerobot_latentfb.envs.writing import FINAL_WINDOW
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.latents import Checkpoint, EpisodeLatents, encode_episodes, load_dataset
 from lerobot_latentfb.evaluation.loading import LoadedPolicy, load_policy
-from lerobot_latentfb.evaluation.noise import ActionNoiseStep, ObservationNoiseStep, validate_scale, with_noise
+from lerobot_latentfb.evaluation.noise import (
+    ActionNoiseStep,
+    ObservationNoiseStep,
+    load_normalizer_stats,
+    validate_scale,
+    with_noise,
+)
 from lerobot_latentfb.evaluation.robustness import (
     _autocast,
     _check_inputs,
@@ -73,6 +79,8 @@ class ArmRollouts:
 
     latents: list[np.ndarray] = field(default_factory=list)  # (T_i, S)
     skills: list[np.ndarray] = field(default_factory=list)  # (T_i,) executed skill (argmax p(δ|z) by default)
+    states: list[np.ndarray] = field(default_factory=list)  # (T_i, D) raw observation vector the env returned
+    actions: list[np.ndarray] = field(default_factory=list)  # (T_i, A) executed (raw) actions
     success: list[bool] = field(default_factory=list)
     final_displacement: list[float] = field(default_factory=list)  # mean ‖action‖ over the last 10 steps
 
@@ -149,15 +157,19 @@ def run_arm(
             postprocessor=loaded.postprocessor,
             seeds=seeds,
             predicted_latents_callback=recorder,
+            return_observations=True,
         )
         z, skills = np.stack(recorder.latents, axis=1), np.stack(recorder.skills, axis=1)  # (B, T, ...)
         lengths = (data["done"].int().argmax(dim=1) + 1).tolist()  # steps up to and including the first done
         actions = data[ACTION].numpy()  # what the env executed (after plant noise)
         successes = episode_successes(data["success"], data["done"])
+        states = torch.cat([data["observation"][k] for k in loaded.config.state_keys], dim=-1).numpy()
         for i in range(n_real):  # the padding episodes of the last batch are dropped
             length = lengths[i]
             arm.latents.append(z[i, :length])
             arm.skills.append(skills[i, :length])
+            arm.states.append(states[i, :length])
+            arm.actions.append(actions[i, :length])
             arm.success.append(successes[i])
             last = actions[i, max(0, length - FINAL_WINDOW) : length]
             arm.final_displacement.append(float(np.linalg.norm(last, axis=1).mean()))
@@ -318,3 +330,37 @@ def evaluate_latent_frechet(
     finally:
         close_envs(envs)
     return result
+
+
+def rollout_episodes(
+    path: str | Path, env_cfg: EnvConfig, n_episodes: int, seed: int, batch_size: int = 10, device: str | None = None
+) -> tuple[LoadedPolicy, list[EpisodeLatents]]:
+    """Noise-free rollouts of a skill policy in any single-task LeRobot env, as EpisodeLatents (skills =
+    the executed argmax of p(δ|z), z = `last_latent`; actions in the policy's normalised units)."""
+    name = _default_name(path)
+    _check_inputs([name], [path], [0.0], n_episodes, batch_size)
+    _, ckpt, _, _ = _prepare(name, path, env_cfg, None, 0.0)
+    check_latent_policy(name, ckpt)
+    stats = load_normalizer_stats(ckpt)[ACTION]
+    n_envs = min(batch_size, n_episodes)
+    envs = make_env(env_cfg, n_envs=n_envs, use_async_envs=False)
+    try:
+        (suite, group), *others = envs.items()
+        if others or len(group) != 1:
+            raise LatentFBError("env", "an env with one task", f"suites {list(envs)}", "pick one task")
+        loaded = load_policy(name, ckpt, env_cfg, device)
+        processors = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=loaded.config)
+        noise = ObservationNoiseStep({}, 0.0), ActionNoiseStep({}, 0.0)
+        batches = seed_batches([seed + i for i in range(n_episodes)], n_envs)
+        with torch.no_grad(), _autocast(loaded.config):
+            arm = run_arm(loaded, next(iter(group.values())), processors, *noise, batches, seed)
+    finally:
+        close_envs(envs)
+    task = env_cfg.task or env_cfg.type
+    episodes = [
+        EpisodeLatents(i, task, states, (actions - stats["mean"]) / stats["std"], z, skills.astype(np.int64))
+        for i, (states, actions, z, skills) in enumerate(
+            zip(arm.states, arm.actions, arm.latents, arm.skills, strict=True)
+        )
+    ]
+    return loaded, episodes
