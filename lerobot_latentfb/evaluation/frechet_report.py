@@ -1,6 +1,5 @@
 """Write a latent-Fréchet result (Fig. 6) as frechet.json, frechet.md and frechet.png."""
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -10,6 +9,7 @@ matplotlib.use("Agg")  # headless: no display on CI / servers
 import matplotlib.pyplot as plt  # noqa: E402
 
 from lerobot_latentfb.evaluation.latent_frechet import SWEEPS  # noqa: E402
+from lerobot_latentfb.evaluation.report import write_json_md_png  # noqa: E402
 
 TITLES = {"observation": "observation noise", "plant": "plant noise"}
 OWN_SPACE_NOTE = (
@@ -93,11 +93,5 @@ def plot(result: dict[str, Any], path: Path) -> None:
 
 
 def write_frechet_report(result: dict[str, Any], output_dir: str | Path) -> dict[str, Path]:
-    """Write the three files into `output_dir` (created if needed); return their paths."""
-    out = Path(output_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = {"json": out / "frechet.json", "md": out / "frechet.md", "png": out / "frechet.png"}
-    paths["json"].write_text(json.dumps(result, indent=2) + "\n")
-    paths["md"].write_text(markdown(result))
-    plot(result, paths["png"])
-    return paths
+    """frechet.json / .md / .png; returns their paths."""
+    return write_json_md_png(result, output_dir, "frechet", markdown, plot)

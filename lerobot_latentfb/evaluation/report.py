@@ -1,6 +1,7 @@
 """Write a robustness result as robustness.json, robustness.md (table with Wilson CIs) and robustness.png."""
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -72,12 +73,19 @@ def plot(result: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
-def write_report(result: dict[str, Any], output_dir: str | Path) -> dict[str, Path]:
-    """Write the three files into `output_dir` (created if needed); return their paths."""
+def write_json_md_png(
+    result: dict[str, Any], output_dir: str | Path, stem: str, to_markdown: Callable, to_plot: Callable
+) -> dict[str, Path]:
+    """Write `<stem>.json`, `<stem>.md` and `<stem>.png` into `output_dir` (created if needed)."""
     out = Path(output_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths = {"json": out / "robustness.json", "md": out / "robustness.md", "png": out / "robustness.png"}
+    paths = {ext: out / f"{stem}.{ext}" for ext in ("json", "md", "png")}
     paths["json"].write_text(json.dumps(result, indent=2) + "\n")
-    paths["md"].write_text(markdown(result))
-    plot(result, paths["png"])
+    paths["md"].write_text(to_markdown(result))
+    to_plot(result, paths["png"])
     return paths
+
+
+def write_report(result: dict[str, Any], output_dir: str | Path) -> dict[str, Path]:
+    """robustness.json / .md / .png; returns their paths."""
+    return write_json_md_png(result, output_dir, "robustness", markdown, plot)
