@@ -153,6 +153,27 @@ def tables(results: dict[str, dict], skills: dict[str, dict[str, int]]) -> list[
     return lines
 
 
+def targets(results: dict[str, dict]) -> list[str]:
+    """Mean over letters: final displacement ratio at σ=0, and the last-step relative Fréchet distance
+    (÷ each policy's demo latent variance) under the largest observation noise."""
+
+    def mean(policy: str, metric) -> float:
+        return float(np.mean([metric(r["policies"][policy]) for r in results.values()]))
+
+    disp = {p: mean(p, lambda r: r["observation"]["final_displacement"][0]) for p in ("LatentFB", "MDN")}
+    last = {
+        p: mean(p, lambda r: r["observation"]["frechet_final"][-1] / r["demo_latent_variance"])
+        for p in ("LatentFB", "MDN")
+    }
+    ratio = disp["LatentFB"] / disp["MDN"]
+    return [
+        f"- LatentFB final displacement ≤ 1/3 of MDN's: {disp['LatentFB']:.4f} vs {disp['MDN']:.4f} (ratio "
+        f"{ratio:.2f}) → {'met' if ratio <= 1 / 3 else 'NOT met'}",
+        f"- last-step relative latent Fréchet under the largest observation noise, LatentFB below MDN: "
+        f"{last['LatentFB']:.3f} vs {last['MDN']:.3f} → {'met' if last['LatentFB'] < last['MDN'] else 'NOT met'}",
+    ]
+
+
 def comparison(results: dict[str, dict]) -> list[str]:
     """How often LatentFB beats MDN, per metric, over the letters (computed, not written by hand)."""
 
@@ -171,11 +192,16 @@ def comparison(results: dict[str, dict]) -> list[str]:
         f"{count(lambda r: r['plant']['frechet_mean_relative'][-1])}",
         f"- failures at σ=0 (1 − success): {count(lambda r: 1 - r['observation']['success'][0])}",
         "",
+        "## Targets (from the issue; computed)",
+        "",
+        *targets(results),
+        "",
         "## Shortfalls",
         "",
         "- Synthetic letters from a switching P-controller (not the UCI human recordings), one training seed, "
         "short training on a shared 2-core CPU: differences between single models are anecdotal.",
-        "- The paper's MDN baseline uses an MLP + LSTM encoder; both models here use the same single-frame MLP.",
+        f"- Both heads share the encoder: MLP {MODEL['hidden_dims']} + LSTM over {MODEL['n_obs_steps']} frames "
+        "(the paper's MDN baseline uses an MLP + LSTM too, with a longer history).",
         "- Success is a coarse end-point test; it does not score the letter's shape.",
         "- Fréchet distances are squared distances of Gaussian fits with few rollout episodes; at σ = 0 the "
         "deterministic rollouts coincide, so the rollout covariance there is zero.",
