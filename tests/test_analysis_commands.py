@@ -159,3 +159,11 @@ def test_skills_over_rollouts_in_an_env(workspace, capsys):
 def test_rollout_source_needs_an_env(workspace):
     with pytest.raises(SystemExit, match="env: expected --env"):
         skills.main([f"--policy.path={workspace / 'latentfb'}", "--source=rollout"])
+
+
+def test_stability_over_rollouts(workspace):
+    out = workspace / "rollout_stability"
+    stability.main([f"--policy.path={workspace / 'latentfb'}", "--policy.device=cpu", "--source=rollout",
+                    "--env.type=writing", "--env.letter=a", "--n_episodes=3", f"--output_dir={out}"])  # fmt: skip
+    report = json.loads((out / "stability.json").read_text())
+    assert report["header"]["env"].startswith("rollouts in writing") and report["n_transitions"] > 0

@@ -52,9 +52,7 @@ def run(cfg: CollectConfig) -> Path:
     print(f"expert success: {n_success}/{len(episodes)} ({100 * n_success / len(episodes):.1f}%)")
     if not cfg.keep_failed:
         episodes = [e for e in episodes if e.success]
-        print(
-            f"dropped {cfg.n_episodes - len(episodes)} failed episode(s) (keep them with --keep_failed=true)"
-        )
+        print(f"dropped {cfg.n_episodes - len(episodes)} failed episode(s) (keep them with --keep_failed=true)")
     if not episodes:
         raise LatentFBError(
             "episodes",

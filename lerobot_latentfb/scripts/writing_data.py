@@ -29,9 +29,7 @@ class WritingDataConfig:
     root: Path  # dataset folder to create (must not exist)
     source: str = "letters"  # letters (synthetic) | uci (needs --mat_path)
     repo_id: str = "local/letters"
-    letters: list[str] | None = (
-        None  # default: all 20 single-stroke letters (letters) / all in the file (uci)
-    )
+    letters: list[str] | None = None  # default: all 20 single-stroke letters (letters) / all in the file (uci)
     # letters only
     n_per_letter: int = 50
     seed: int = 0
@@ -59,9 +57,7 @@ def run(cfg: WritingDataConfig) -> Path:
         dataset = write_character_dataset(
             cfg.mat_path, cfg.root, cfg.repo_id, cfg.letters, cfg.stride, cfg.max_per_letter, cfg.progress
         )
-    print(
-        f"wrote {dataset.num_episodes} episodes, {dataset.num_frames} frames, {dataset.fps} fps: {cfg.root}"
-    )
+    print(f"wrote {dataset.num_episodes} episodes, {dataset.num_frames} frames, {dataset.fps} fps: {cfg.root}")
     return cfg.root
 
 
