@@ -17,6 +17,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 from tqdm import tqdm
 
+from lerobot_latentfb.datasets.writer import write_frames
 from lerobot_latentfb.envs.experts import EXPERTS, Expert
 from lerobot_latentfb.errors import LatentFBError
 
@@ -30,13 +31,6 @@ class Episode:
     observations: dict[str, np.ndarray]
     actions: np.ndarray
     success: bool
-
-
-def check_new_root(root: Path) -> Path:
-    """LeRobotDataset.create needs a folder that does not exist yet."""
-    if root.exists():
-        raise LatentFBError("root", "a folder that does not exist yet", str(root), "pick a new --root")
-    return root
 
 
 def make_expert(env_cfg: EnvConfig) -> Expert:
@@ -128,18 +122,5 @@ def write_dataset(
     episodes: list[Episode], env_cfg: EnvConfig, repo_id: str, root: Path, progress: bool = True
 ) -> LeRobotDataset:
     """Write `episodes` (non-empty) into a new LeRobotDataset at `root` (which must not exist)."""
-    check_new_root(root)
-    if not episodes:
-        raise LatentFBError("episodes", "at least one episode to write", "none", "collect more episodes")
-    dataset = LeRobotDataset.create(
-        repo_id=repo_id, fps=env_cfg.fps, features=dataset_features(env_cfg), root=root, use_videos=False
-    )
-    try:
-        for episode in tqdm(episodes, desc="writing episodes", disable=not progress):
-            for t in range(len(episode.actions)):
-                frame = {key: values[t] for key, values in episode.observations.items()}
-                dataset.add_frame({**frame, ACTION: episode.actions[t], "task": episode.task})
-            dataset.save_episode()
-    finally:
-        dataset.finalize()
-    return dataset
+    frames = (({**e.observations, ACTION: e.actions}, e.task) for e in episodes)
+    return write_frames(root, repo_id, env_cfg.fps, dataset_features(env_cfg), frames, progress)

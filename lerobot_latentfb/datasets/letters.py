@@ -21,7 +21,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 from tqdm import tqdm
 
-from lerobot_latentfb.datasets.writer import state_action_features
+from lerobot_latentfb.datasets.writer import state_action_features, write_frames
 from lerobot_latentfb.errors import LatentFBError
 
 # The 20 single-stroke letters of the UCI Character Trajectories set; x-height 1, ascenders to 2,
@@ -98,25 +98,12 @@ def letter_features(state_dim: int = 3, action_dim: int = 3) -> dict[str, dict]:
 def write_letter_episodes(
     root: str | Path, repo_id: str, fps: int, episodes: Iterable[tuple[np.ndarray, np.ndarray, str]]
 ) -> LeRobotDataset:
-    """Like `writer.write_episodes` (episodes of (states (T, 3), actions (T, 3), letter)), plus every frame's
-    one-hot letter. A separate writer because `write_episodes` has a fixed state/action feature set."""
-    root = Path(root)
-    if root.exists():  # LeRobotDataset.create refuses to overwrite
-        raise LatentFBError("root", "a path that does not exist yet", f"existing {root}", "pass a new --root")
-    dataset = None
-    for states, actions, letter in episodes:
-        token = one_hot(letter)
-        if dataset is None:
-            features = letter_features(states.shape[1], actions.shape[1])
-            dataset = LeRobotDataset.create(repo_id, fps, features, root=root, use_videos=False)
-        for state, action in zip(states, actions, strict=True):
-            frame = {OBS_STATE: state.astype(np.float32), OBS_ENV_STATE: token, ACTION: action.astype(np.float32)}
-            dataset.add_frame({**frame, "task": letter})
-        dataset.save_episode()
-    if dataset is None:
-        raise LatentFBError("episodes", "at least one episode", "none", "generate or load episodes first")
-    dataset.finalize()
-    return dataset
+    """Episodes of (states (T, 3), actions (T, 3), letter), plus every frame's one-hot letter."""
+    frames = (
+        ({OBS_STATE: states, OBS_ENV_STATE: np.tile(one_hot(letter), (len(states), 1)), ACTION: actions}, letter)
+        for states, actions, letter in episodes
+    )
+    return write_frames(root, repo_id, fps, letter_features(), frames)
 
 
 def sample_waypoints(letter: str, rng: np.random.Generator) -> np.ndarray:

@@ -1,10 +1,14 @@
-"""Write episodes of (state, action) arrays as a local LeRobotDataset (offline, no videos)."""
+"""Write episodes of per-frame arrays as a local LeRobotDataset (offline, no videos).
+
+The one writer behind expert collection, the switching system, the synthetic letters and the UCI loader.
+"""
 
 from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from tqdm import tqdm
 
 from lerobot_latentfb.errors import LatentFBError
 
@@ -20,36 +24,50 @@ def state_action_features(state_dim: int, action_dim: int) -> dict[str, dict]:
     }
 
 
+def check_new_root(root: str | Path) -> Path:
+    """LeRobotDataset.create needs a folder that does not exist yet."""
+    root = Path(root)
+    if root.exists():
+        raise LatentFBError("root", "a folder that does not exist yet", f"existing {root}", "pick a new --root")
+    return root
+
+
+def write_frames(
+    root: str | Path,
+    repo_id: str,
+    fps: int,
+    features: dict[str, dict],
+    episodes: Iterable[tuple[dict[str, np.ndarray], str]],
+    progress: bool = False,
+) -> LeRobotDataset:
+    """Each episode is ({feature key: (T, ...) array}, task text). `root` must not exist yet."""
+    root = check_new_root(root)
+    dataset = None
+    try:
+        for frames, task in tqdm(episodes, desc="writing episodes", disable=not progress):
+            if dataset is None:
+                dataset = LeRobotDataset.create(repo_id, fps, features, root=root, use_videos=False)
+            for t in range(len(next(iter(frames.values())))):
+                dataset.add_frame({**{k: v[t].astype(np.float32) for k, v in frames.items()}, "task": task})
+            dataset.save_episode()
+    finally:
+        if dataset is not None:
+            dataset.finalize()
+    if dataset is None:
+        raise LatentFBError("episodes", "at least one episode", "none", "generate or collect episodes first")
+    return dataset
+
+
 def write_episodes(
     root: str | Path,
     repo_id: str,
     fps: int,
     episodes: Iterable[tuple[np.ndarray, np.ndarray, str]],
 ) -> LeRobotDataset:
-    """Each episode is (states (T, D), actions (T, A), task text). `root` must not exist yet."""
-    root = Path(root)
-    if root.exists():
-        raise LatentFBError(
-            "root",
-            "a path that does not exist yet",
-            f"existing {root}",
-            "pass a new --root (LeRobotDataset.create refuses to overwrite)",
-        )
-    dataset = None
-    for states, actions, task in episodes:
-        if dataset is None:
-            features = state_action_features(states.shape[1], actions.shape[1])
-            dataset = LeRobotDataset.create(repo_id, fps, features, root=root, use_videos=False)
-        for state, action in zip(states, actions, strict=True):
-            dataset.add_frame(
-                {
-                    "observation.state": state.astype(np.float32),
-                    "action": action.astype(np.float32),
-                    "task": task,
-                }
-            )
-        dataset.save_episode()
-    if dataset is None:
+    """Each episode is (states (T, D), actions (T, A), task text), under generic feature names."""
+    episodes = list(episodes)
+    if not episodes:
         raise LatentFBError("episodes", "at least one episode", "none", "generate or collect episodes first")
-    dataset.finalize()
-    return dataset
+    features = state_action_features(episodes[0][0].shape[1], episodes[0][1].shape[1])
+    frames = (({"observation.state": s, "action": a}, task) for s, a, task in episodes)
+    return write_frames(root, repo_id, fps, features, frames)

@@ -16,7 +16,8 @@ import datasets
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import HF_LEROBOT_HOME
 
-from lerobot_latentfb.datasets.collect import check_new_root, collect_episodes, write_dataset
+from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
+from lerobot_latentfb.datasets.writer import check_new_root
 from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.scripts.cli import parse as parse_config
