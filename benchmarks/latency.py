@@ -54,6 +54,22 @@ def timings_ms(fn, calls: int, warmup: int) -> tuple[float, float, float]:
     return float(np.percentile(times, 50) * 1e3), float(np.percentile(times, 99) * 1e3), float(times.mean() * 1e3)
 
 
+@torch.no_grad()
+def elbo_estimate_spread(policy: LatentFBPolicy, batch: dict, draws: int = 100) -> list[tuple[int, float, float]]:
+    """(n_latent_samples, mean, std) of the batch −ELBO estimate over `draws` independent z-draws.
+
+    The Monte-Carlo estimate is unbiased at any sample count; its spread is what more samples buy.
+    """
+    head, rows = policy.model.head, []
+    shipped = head.n_samples
+    for n in sorted({shipped, 10}):
+        head.n_samples = n
+        values = torch.tensor([policy.forward(batch)[0].item() for _ in range(draws)])
+        rows.append((n, values.mean().item(), values.std().item()))
+    head.n_samples = shipped
+    return rows
+
+
 def latentfb_policy(head: str) -> LatentFBPolicy:
     return LatentFBPolicy(LatentFBConfig(head=head, device="cpu", input_features=INPUTS, output_features=OUTPUTS))
 
@@ -112,7 +128,11 @@ def main() -> None:
         for _ in range(args.train_steps):
             step()
         train_rows.append((head, args.train_steps / (time.perf_counter() - start)))
+        if head == "latentfb":
+            mc_rows = elbo_estimate_spread(policy, batch)
 
+    sps = dict(train_rows)
+    sps_lfb, sps_fb = sps["latentfb"], sps["mdn_fb"]
     p50 = {(n, w): v for n, w, v, _, _ in rows}
     fb = p50[("latentfb head=latentfb", "select_action")]
     bare = p50[("bare encoder MLP (latentfb)", "trunk + encoder forward")]
@@ -135,7 +155,17 @@ def main() -> None:
         "|---|---:|",
         *[f"| {h} | {sps:.1f} |" for h, sps in train_rows],
         "",
+        f"Spread of the batch-256 −ELBO estimate over 100 z-draws (latentfb after {args.train_steps + 5} steps on "
+        "random data; the shipped default is `n_latent_samples` = "
+        f"{LatentFBConfig.n_latent_samples}):",
+        "",
+        "| n_latent_samples | mean −ELBO | std over draws |",
+        "|---:|---:|---:|",
+        *[f"| {n} | {m:.3f} | {sd:.4f} |" for n, m, sd in mc_rows],
+        "",
         "## Targets",
+        f"- latentfb training step ≤ 2× an mdn_fb step at the shipped defaults: {sps_fb / sps_lfb:.2f}× → "
+        f"{'met' if sps_fb <= 2 * sps_lfb else 'NOT met'}",
         f"- latentfb p50 ≤ 0.2 ms: {fb:.3f} ms → {'met' if fb <= 0.2 else 'NOT met'}",
         f"- latentfb p50 ≤ 2× bare encoder forward ({bare:.3f} ms): ratio {fb / bare:.2f} → "
         f"{'met' if fb <= 2 * bare else 'NOT met'}",

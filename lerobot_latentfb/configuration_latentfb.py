@@ -54,7 +54,10 @@ class LatentFBConfig(PreTrainedConfig):
     mdn_tanh_means: bool = False  # mdn only: tanh-bound the component means μ_c(z) (robomimic style)
 
     # Loss (−ELBO of eq. 14; weights default to 1 = the paper's ELBO).
-    n_latent_samples: int = 10  # reparameterised z ~ q(z|o) samples per datapoint (authors' code: 10)
+    # Reparameterised z ~ q(z|o) samples per datapoint (authors' code: 10; the paper gives no number). 1 is the
+    # VAE default: an unbiased ELBO estimate at batch 256, and a step 1.85× an mdn_fb step instead of 7×
+    # (benchmarks/latency.md, which also reports the estimate's variance at 1 and 10 samples).
+    n_latent_samples: int = 1
     recon_weight: float = 1.0  # weight of E_q[log p(o|z)]
     action_weight: float = 1.0  # weight of E_q[Σ_c q(δ=c|z,u) log p(u|δ=c,z)]
     kl_z_weight: float = 1.0  # weight of KL(q(z|o) ‖ p(z))
@@ -64,6 +67,9 @@ class LatentFBConfig(PreTrainedConfig):
     sample_latent: bool = False  # z ~ q(z|o) instead of its mean μ(o)
     skill_selection: str = "argmax"  # argmax | sample: how c is drawn from p(δ|z)
     sample_action: bool = False  # u ~ N(mean_c, σ_u) instead of the mean (False = low-noise eval)
+    # Not in the paper: hysteresis. Keep the previous step's skill unless the switcher's choice is more than
+    # this many nats more likely under p(δ|z); 0 = Algorithm 1's memoryless argmax. Tested in the study (d).
+    skill_persistence: float = 0.0
 
     # Training preset (paper: Adam, lr 1e-4).
     optimizer_lr: float = 1e-4  # Adam learning rate
@@ -103,6 +109,11 @@ class LatentFBConfig(PreTrainedConfig):
                 repr(self.skill_selection),
                 "pass --policy.skill_selection=argmax",
             )
+        if not (isinstance(self.skill_persistence, int | float) and self.skill_persistence >= 0):
+            raise LatentFBError(
+                "policy.skill_persistence", "a margin ≥ 0 in nats", repr(self.skill_persistence),
+                "pass --policy.skill_persistence=0 (Algorithm 1) or e.g. 1.0",
+            )  # fmt: skip
         for key in ("recon_weight", "action_weight", "kl_z_weight", "kl_delta_weight"):
             if getattr(self, key) < 0:
                 raise LatentFBError(f"policy.{key}", "a weight ≥ 0", repr(getattr(self, key)), "use 1.0")

@@ -142,15 +142,27 @@ class SkillHead(nn.Module):
         return self.encoder(h)
 
     def act(
-        self, h: Tensor, sample_latent: bool, skill_selection: str, sample_action: bool
+        self,
+        h: Tensor,
+        sample_latent: bool,
+        skill_selection: str,
+        sample_action: bool,
+        previous_skill: Tensor | None = None,
+        persistence: float = 0.0,
     ) -> tuple[Tensor, Tensor, Tensor]:
         """Algorithm 1: z from the encoder, c from the switcher, u = mean_c(z). Returns u, z, c.
 
+        With `persistence` > 0 (nats) and a `previous_skill`, the previous skill is kept unless the
+        switcher's choice is more than `persistence` more log-likely (hysteresis; not in the paper).
         Only the chosen skill's mean is computed (the hot path of a control loop).
         """
         z = self.latent(h, sample_latent)
         logits = self.switcher(z)
         skill = D.Categorical(logits=logits).sample() if skill_selection == "sample" else logits.argmax(-1)
+        if persistence > 0 and previous_skill is not None:
+            # log p(δ=c|z) − log p(δ=c'|z) is the logit difference (the softmax normaliser cancels).
+            margin = logits.gather(-1, skill[:, None]) - logits.gather(-1, previous_skill[:, None])
+            skill = torch.where(margin.squeeze(-1) > persistence, skill, previous_skill)
         if self.feedback:  # K_c (g_c − z) for c = skill, eq. 2
             action = torch.bmm(self.gains[skill], (self.goals[skill] - z).unsqueeze(-1)).squeeze(-1)
         else:

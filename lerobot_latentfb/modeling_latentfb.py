@@ -54,6 +54,7 @@ class LatentFBPolicy(PreTrainedPolicy):
         """Called at every rollout start."""
         self.last_skill: Tensor | None = None  # (B,) skill executed by the last select_action
         self.last_latent: Tensor | None = None  # (B, S) latent z of the last select_action
+        self.skill_switches: Tensor | None = None  # (B,) times the executed skill changed since reset
         # The last n_obs_steps observation vectors (history encoder only), filled with the first one at
         # the start of a rollout, as LeRobot's policies do.
         self._obs_queue: deque[Tensor] = deque(maxlen=self.config.n_obs_steps)
@@ -125,7 +126,16 @@ class LatentFBPolicy(PreTrainedPolicy):
             self._obs_queue.append(obs)
             obs = torch.stack(list(self._obs_queue), dim=1)  # (B, T, D)
         h = self.model.backbone(obs)
-        action, z, skill = self.model.head.act(h, cfg.sample_latent, cfg.skill_selection, cfg.sample_action)
+        if not cfg.has_skills:
+            return self.model.head.act(h)[0]
+        previous = self.last_skill
+        action, z, skill = self.model.head.act(
+            h, cfg.sample_latent, cfg.skill_selection, cfg.sample_action, previous, cfg.skill_persistence
+        )
+        if previous is not None and len(previous) == len(skill):
+            self.skill_switches = self.skill_switches + (skill != previous)
+        else:
+            self.skill_switches = torch.zeros_like(skill)
         self.last_latent, self.last_skill = z, skill
         return action
 

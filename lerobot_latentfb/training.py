@@ -7,7 +7,10 @@ batches. The benchmarks use this to fit their model grids in the time budget; th
 checkpoint written here loads exactly like a `lerobot-train` one.
 """
 
+import copy
 import json
+import math
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +20,7 @@ from lerobot.utils.feature_utils import dataset_to_policy_features
 from tqdm import tqdm
 
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
+from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.history import history_indices
 from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
 from lerobot_latentfb.processor_latentfb import make_latentfb_pre_post_processors
@@ -37,6 +41,37 @@ def normalised_frames(dataset: LeRobotDataset, preprocess, n_obs_steps: int = 1)
     return frames
 
 
+@dataclass
+class Plateau:
+    """Train until held-out demos stop improving (instead of a fixed budget that favours fast learners).
+
+    Every `eval_every` steps the held-out objective (the head's own loss) and the held-out executed-action
+    error (Algorithm 1's action vs the demo action, MSE in normalised units) are measured. Training stops
+    once NEITHER has improved by more than `rel_tol` of its best for `patience` evaluations, or at
+    `max_steps`. The weights with the best held-out action error are
+    kept: model selection on held-out demos, never on evaluation episodes.
+    """
+
+    eval_every: int = 1000  # steps between held-out evaluations
+    patience: int = 4  # evaluations without improvement before stopping
+    min_steps: int = 5000  # never stop before this
+    max_steps: int = 40000  # hard cap (reported: a run that hits it had not plateaued)
+    rel_tol: float = 0.01  # an improvement must exceed this fraction of the best value (max(|best|, 1) for the loss)
+
+
+@torch.no_grad()
+def held_out_metrics(policy: LatentFBPolicy, frames: dict[str, torch.Tensor]) -> dict[str, float]:
+    """Held-out loss and executed-action MSE; a fixed RNG for the loss's z-samples, training RNG untouched."""
+    cfg = policy.config
+    execution = (cfg.sample_latent, cfg.skill_selection, cfg.sample_action) if cfg.has_skills else ()
+    with torch.random.fork_rng():
+        torch.manual_seed(0)
+        loss = policy.forward(frames)[0].item()
+        _, h = policy.model.features(frames)  # the model itself: works for history windows too
+        action = policy.model.head.act(h, *execution)[0]  # Algorithm 1's action (persistence needs a rollout)
+    return {"val_loss": loss, "val_action_mse": ((action - frames["action"]) ** 2).mean().item()}
+
+
 def train_in_memory(
     config: LatentFBConfig,
     dataset: LeRobotDataset,
@@ -45,8 +80,15 @@ def train_in_memory(
     seed: int,
     output_dir: Path,
     progress: bool = True,
+    val_dataset: LeRobotDataset | None = None,
+    plateau: Plateau | None = None,
 ) -> Path:
-    """Train `config` on `dataset`; returns `output_dir/pretrained_model` (policy + processors)."""
+    """Train `config` on `dataset`; returns `output_dir/pretrained_model` (policy + processors).
+
+    Fixed budget: `steps`. With `val_dataset` and `plateau`: until the held-out plateau (see `Plateau`;
+    `steps` is then ignored), normalised with the TRAINING stats; the learning curve goes to
+    training_log.json.
+    """
     torch.manual_seed(seed)
     features = dataset_to_policy_features(dataset.meta.features)
     config.input_features = {k: f for k, f in features.items() if k.startswith("observation.")}
@@ -54,30 +96,55 @@ def train_in_memory(
     policy = LatentFBPolicy(config)
     preprocess, postprocess = make_latentfb_pre_post_processors(config, dataset_stats=dataset.meta.stats)
     frames = normalised_frames(dataset, preprocess, config.n_obs_steps)
+    val = normalised_frames(val_dataset, preprocess, config.n_obs_steps) if val_dataset is not None else None
+    if plateau is not None and val is None:
+        raise LatentFBError("val_dataset", "held-out demos to detect the plateau", "None", "pass val_dataset")
+    max_steps = plateau.max_steps if plateau else steps
+    every = plateau.eval_every if plateau else max(1, steps // 10)
     n = len(frames["action"])
     optimizer_cfg = config.get_optimizer_preset()
     optimizer = optimizer_cfg.build(policy.get_optim_params())
     policy.train()
-    log = []
-    for step in tqdm(range(1, steps + 1), desc=f"train {config.head}", disable=not progress):
+    log, best, since, stopped = [], {"val_loss": math.inf, "val_action_mse": math.inf}, 0, None
+    best_state, best_step = None, 0
+    for step in tqdm(range(1, max_steps + 1), desc=f"train {config.head}", disable=not progress):
         idx = torch.randint(0, n, (batch_size,))
         loss, info = policy.forward({k: v[idx] for k, v in frames.items()})
         optimizer.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(policy.parameters(), optimizer_cfg.grad_clip_norm)
         optimizer.step()
-        if step % max(1, steps // 10) == 0 or step == steps:
-            log.append({"step": step, "loss": loss.item(), **info})
+        if step % every and step != max_steps:
+            continue
+        row = {"step": step, "loss": loss.item(), **info, **(held_out_metrics(policy, val) if val else {})}
+        log.append(row)
+        if plateau is None:
+            continue
+        improved_loss = row["val_loss"] < best["val_loss"] - plateau.rel_tol * max(abs(best["val_loss"]), 1.0)
+        improved_action = row["val_action_mse"] < best["val_action_mse"] * (1 - plateau.rel_tol)
+        best["val_loss"] = min(best["val_loss"], row["val_loss"])
+        if row["val_action_mse"] < best["val_action_mse"]:
+            best["val_action_mse"] = row["val_action_mse"]
+            best_state, best_step = copy.deepcopy(policy.state_dict()), step
+        since = 0 if improved_loss or improved_action else since + 1
+        if since >= plateau.patience and step >= plateau.min_steps:
+            stopped = step
+            break
+    if best_state is not None:
+        policy.load_state_dict(best_state)
     out = output_dir / "pretrained_model"
     policy.save_pretrained(out)
     preprocess.save_pretrained(out)
     postprocess.save_pretrained(out)
     settings = {
-        "steps": steps,
+        "steps": log[-1]["step"],
         "batch_size": batch_size,
         "seed": seed,
         "frames": n,
         "episodes": dataset.num_episodes,
+        "plateau": asdict(plateau) if plateau else None,
+        "plateau_step": stopped,  # None: fixed budget, or the cap was hit before a plateau
+        "kept_step": best_step if best_state is not None else log[-1]["step"],
     }
     (output_dir / "training_log.json").write_text(json.dumps({"settings": settings, "log": log}, indent=2))
     return out

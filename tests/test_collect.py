@@ -1,9 +1,11 @@
 """latentfb-collect against real MuJoCo: a loadable LeRobotDataset, filtering, and each error path."""
 
+import numpy as np
 import pytest
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
+from lerobot_latentfb.envs.experts import FetchPushExpert
 from lerobot_latentfb.envs.fetch_push import STATE_NAMES, FetchPushEnvConfig
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.scripts.collect import main
@@ -61,3 +63,18 @@ def test_episode_seeds_are_reproducible():
     b = collect_episodes(FetchPushEnvConfig(), n_episodes=1, seed=8, progress=False)
     assert [e.seed for e in a] == [7, 8]
     assert (a[1].observations["observation.state"] == b[0].observations["observation.state"]).all()
+
+
+def test_dart_records_the_clean_expert_action_while_executing_a_noisy_one():
+    clean = collect_episodes(FetchPushEnvConfig(), n_episodes=1, seed=3, progress=False)[0]
+    dart = collect_episodes(FetchPushEnvConfig(), n_episodes=1, seed=3, progress=False, execution_noise=0.3)[0]
+    again = collect_episodes(FetchPushEnvConfig(), n_episodes=1, seed=3, progress=False, execution_noise=0.3)[0]
+    states = dart.observations["observation.state"]
+    assert (states[0] == clean.observations["observation.state"][0]).all()  # same reset
+    assert not np.allclose(states[1:], clean.observations["observation.state"][1:])  # execution was perturbed
+    # The recorded label is the expert's action at the visited (perturbed) state, not the executed one.
+    expert = FetchPushExpert()
+    np.testing.assert_array_equal(dart.actions, np.stack([expert(s) for s in states]))
+    np.testing.assert_array_equal(dart.actions, again.actions)  # seeded
+    with pytest.raises(LatentFBError, match="execution_noise"):
+        collect_episodes(FetchPushEnvConfig(), n_episodes=1, seed=3, progress=False, execution_noise=-1)

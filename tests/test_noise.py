@@ -1,4 +1,7 @@
-"""Seeded observation / plant noise: zero at scale 0, the requested std, reproducible, errors."""
+"""Seeded observation / plant noise: zero at scale 0, the requested std, reproducible, independent of the
+env's placement RNG and of the other noised keys, reference stats, errors."""
+
+import json
 
 import numpy as np
 import pytest
@@ -7,12 +10,17 @@ from lerobot.configs import FeatureType, NormalizationMode, PolicyFeature
 from lerobot.processor import NormalizerProcessorStep, PolicyProcessorPipeline
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 
+from lerobot_latentfb.envs import make_fetch_push_env
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.noise import (
+    OBS_STREAM,
     ActionNoiseStep,
     ObservationNoiseStep,
     load_normalizer_stats,
+    load_reference_stats,
+    noise_generator,
     noise_stds,
+    unperturbed_dims,
     validate_scale,
     with_noise,
 )
@@ -23,7 +31,7 @@ STD = np.array([0.5, 2.0, 0.0, 10.0], dtype=np.float32)
 def observe(step: ObservationNoiseStep, seeds: list[int], steps: int) -> np.ndarray:
     """Noise added to a zero observation over `steps` calls: (steps, batch, dim)."""
     step.reseed(seeds)
-    zeros = torch.zeros(len(seeds), len(STD))
+    zeros = torch.zeros(len(seeds), len(step.stds[OBS_STATE]))
     return np.stack([step.observation({OBS_STATE: zeros.clone()})[OBS_STATE].numpy() for _ in range(steps)])
 
 
@@ -136,3 +144,84 @@ def test_missing_stats_name_the_key(tmp_path):
 def test_missing_preprocessor_file(tmp_path):
     with pytest.raises(LatentFBError, match="policy_preprocessor.json"):
         load_normalizer_stats(tmp_path)
+
+
+def spearman(a: np.ndarray, b: np.ndarray) -> float:
+    """Rank correlation (no ties: continuous draws)."""
+    return float(np.corrcoef(a.argsort().argsort(), b.argsort().argsort())[0, 1])
+
+
+def test_noise_is_independent_of_the_env_placement():
+    """The noise generator must not replay the env's reset RNG (`default_rng(seed)`, which places the
+    FetchPush block and goal): the old `default_rng([seed, 0])` was that very stream."""
+    seeds = list(range(200))
+    env = make_fetch_push_env(render_mode=None)
+    states = np.stack([env.reset(seed=s)[0]["agent_pos"] for s in seeds])
+    gripper_xy = env.unwrapped.initial_gripper_xpos[:2]
+    env.close()
+    block_offset = states[:, 3:5] - gripper_xy  # uniform(±0.15) draws of the env's reset RNG
+    first_draw = observe(ObservationNoiseStep({OBS_STATE: np.ones(28, np.float32)}, 1.0), seeds, 1)[0]
+    assert abs(spearman(first_draw[:, 3], block_offset[:, 0])) < 0.2
+    # Shared draws, not only correlation: the old stream replays the placement exactly (for the seeds
+    # whose first draw the env does not reject as too close to the gripper); ours never does.
+    def replays(rng_of) -> float:
+        draws = np.stack([rng_of(s).uniform(-0.15, 0.15, 2) for s in seeds])
+        return float(np.mean(np.all(np.abs(draws - block_offset) < 1e-5, axis=1)))
+
+    assert replays(lambda s: np.random.default_rng([s, 0])) > 0.3
+    assert replays(lambda s: noise_generator(s, OBS_STREAM, OBS_STATE)) == 0
+
+
+def test_noise_stream_is_not_the_env_stream():
+    for seed in range(20):
+        ours = noise_generator(seed, OBS_STREAM, OBS_STATE).standard_normal(8)
+        assert not np.allclose(ours, np.random.default_rng(seed).standard_normal(8))
+        assert not np.allclose(ours, np.random.default_rng([seed, OBS_STREAM]).standard_normal(8))
+    step = ObservationNoiseStep({OBS_STATE: np.ones(4, np.float32)}, 1.0)
+    drawn = observe(step, [3], 1)[0, 0]
+    assert not np.allclose(drawn, np.random.default_rng(3).standard_normal(4).astype(np.float32))
+
+
+def test_a_keys_noise_does_not_depend_on_the_other_noised_keys():
+    seeds, env_std = [4, 9], np.ones(3, np.float32)
+    zeros = {OBS_STATE: torch.zeros(2, 4), OBS_ENV_STATE: torch.zeros(2, 3)}
+
+    def noised(stds: dict) -> list[dict]:
+        step = ObservationNoiseStep(stds, 0.1)
+        step.reseed(seeds)
+        return [step.observation({k: v.clone() for k, v in zeros.items()}) for _ in range(3)]
+
+    alone = noised({OBS_STATE: STD})
+    both = noised({OBS_STATE: STD, OBS_ENV_STATE: env_std})
+    reversed_order = noised({OBS_ENV_STATE: env_std, OBS_STATE: STD})
+    for a, b, c in zip(alone, both, reversed_order, strict=True):
+        assert torch.equal(a[OBS_STATE], b[OBS_STATE]) and torch.equal(a[OBS_STATE], c[OBS_STATE])
+        assert torch.equal(b[OBS_ENV_STATE], c[OBS_ENV_STATE]) and b[OBS_ENV_STATE].abs().sum() > 0
+        assert torch.equal(a[OBS_ENV_STATE], zeros[OBS_ENV_STATE])  # a key not in stds stays clean
+
+
+def test_tiny_or_invalid_stds_are_left_unperturbed():
+    stats = {OBS_STATE: {"std": np.array([1e-9, 0.0, 0.5, np.nan, 1e-8], np.float32)}}
+    stds = noise_stds(stats, [OBS_STATE], "ckpt")
+    assert np.array_equal(stds[OBS_STATE], np.array([0, 0, 0.5, 0, 1e-8], np.float32))
+    assert unperturbed_dims(stds) == {OBS_STATE: [0, 1, 3]}
+    noise = observe(ObservationNoiseStep(stds, 0.3), [1, 2], 5)
+    assert np.all(noise[..., [0, 1, 3]] == 0) and np.all(noise[..., 2] != 0)
+
+
+def test_reference_stats_from_a_checkpoint_or_a_dataset_root(tmp_path):
+    ckpt = tmp_path / "run" / "checkpoints" / "last" / "pretrained_model"
+    save_preprocessor(ckpt, {OBS_STATE: {"mean": np.zeros(4), "std": STD}})
+    for path in (ckpt, tmp_path / "run"):  # a pretrained_model folder or the lerobot-train output dir
+        reference = load_reference_stats(path)
+        assert reference.kind == "checkpoint" and reference.source == str(ckpt)
+        assert np.array_equal(reference.stats[OBS_STATE]["std"], STD)
+    dataset = tmp_path / "dataset"
+    (dataset / "meta").mkdir(parents=True)
+    stats = {OBS_STATE: {"mean": [0.0, 1.0], "std": [2.0, 3.0]}, ACTION: {"mean": [0.0], "std": [0.5]}}
+    (dataset / "meta" / "stats.json").write_text(json.dumps(stats))
+    reference = load_reference_stats(dataset)
+    assert reference.kind == "dataset" and reference.source == str(dataset)
+    assert np.array_equal(noise_stds(reference.stats, [OBS_STATE, ACTION], "ds")[OBS_STATE], [2.0, 3.0])
+    with pytest.raises(LatentFBError, match="reference_stats: expected a pretrained_model folder"):
+        load_reference_stats(tmp_path / "nothing")

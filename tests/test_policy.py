@@ -113,6 +113,36 @@ def test_sampling_options_change_actions_only_when_asked():
     assert not torch.equal(sampled.select_action(batch), sampled.select_action(batch))
 
 
+@pytest.mark.parametrize("head", ["latentfb", "mdn"])
+def test_skill_persistence_keeps_the_previous_skill_within_the_margin(head):
+    """Hysteresis: c_t = c_{t−1} unless log p(c*|z) − log p(c_{t−1}|z) > margin; skill switches are counted."""
+    torch.manual_seed(1)
+    batches = [random_batch(64, with_action=False) for _ in range(4)]
+    plain, sticky = small_policy(head), small_policy(head, skill_persistence=1.0)
+    weight = 30 * torch.randn_like(plain.model.head.switcher.weight)
+    for policy in (plain, sticky):  # a decisive switcher that depends on z (random init is near-uniform)
+        with torch.no_grad():
+            policy.model.head.switcher.weight.copy_(weight)
+            policy.model.head.switcher.bias.zero_()
+    first = plain.select_action(batches[0])
+    torch.testing.assert_close(sticky.select_action(batches[0]), first)  # no previous skill: plain argmax
+    assert torch.equal(sticky.skill_switches, torch.zeros(64, dtype=torch.long))
+    for batch in batches[1:]:
+        previous = sticky.last_skill
+        plain.select_action(batch)
+        sticky.select_action(batch)
+        _, h = sticky.model.features(batch)
+        logits = sticky.model.head.switcher(sticky.model.head.encoder(h))
+        best = logits.argmax(-1)
+        margin = logits.gather(-1, best[:, None]) - logits.gather(-1, previous[:, None])
+        expected = torch.where(margin.squeeze(-1) > 1.0, best, previous)
+        assert torch.equal(sticky.last_skill, expected) and torch.equal(plain.last_skill, best)
+    assert (sticky.skill_switches <= plain.skill_switches.max()).all() and plain.skill_switches.sum() > 0
+    assert sticky.skill_switches.sum() < plain.skill_switches.sum()
+    with pytest.raises(LatentFBError, match="skill_persistence"):
+        small_config(head, skill_persistence=-1.0)
+
+
 def test_predict_action_chunk_is_one_step():
     assert small_policy("mdn").predict_action_chunk(random_batch(2, with_action=False)).shape == (2, 1, 3)
 
@@ -155,7 +185,9 @@ def test_save_and_load_round_trip_gives_identical_actions(head, tmp_path):
 def test_default_config_is_the_papers_fetchpush_setup():
     cfg = small_config("latentfb", n_skills=20, latent_dim=16, hidden_dims=(256, 256), n_latent_samples=10)
     default = type(cfg)()
-    assert (default.n_skills, default.latent_dim, default.n_latent_samples) == (20, 16, 10)
+    # n_latent_samples departs from the authors' 10 (a named, documented default; see the config comment).
+    assert (default.n_skills, default.latent_dim, default.n_latent_samples) == (20, 16, 1)
+    assert default.skill_persistence == 0.0 and default.skill_selection == "argmax"  # Algorithm 1
     assert default.optimizer_lr == 1e-4 and default.get_optimizer_preset().lr == 1e-4
     assert default.push_to_hub is False and default.head == "latentfb"
 

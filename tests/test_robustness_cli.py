@@ -88,6 +88,7 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
 @pytest.mark.slow
 def test_cli_writes_json_markdown_and_plot(checkpoints, tmp_path):
     out = tmp_path / "out"
+    dataset = checkpoints["mdn"].parents[3] / "dataset"  # what both checkpoints were trained on
     proc = run_cli(
         f"--policy_paths=[{checkpoints['latentfb']},{checkpoints['mdn']}]",
         "--policy_names=[latentfb,mdn]",
@@ -96,23 +97,30 @@ def test_cli_writes_json_markdown_and_plot(checkpoints, tmp_path):
         "--n_episodes=3",
         "--batch_size=2",
         "--seed=1000",
+        f"--reference_stats={dataset}",
+        "--include_expert=true",
         f"--output_dir={out}",
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads((out / "robustness.json").read_text())
     assert {"noise_scales", "episode_seeds", "command", "machine", "policies"} <= set(result)
+    assert {"noise_reference", "token_keys", "noise_seeding", "arm_seeding"} <= set(result)
     assert result["noise_scales"] == [0.0, 0.2] and result["episode_seeds"] == [1000, 1001, 1002]
     assert "--noise_scales=[0,0.2]" in result["command"] and result["machine"]["cpu_count"]
-    assert set(result["policies"]) == {"latentfb", "mdn"}
+    assert result["noise_reference"]["source"] == str(dataset) and result["noise_reference"]["kind"] == "dataset"
+    assert len(result["noise_reference"]["std"][OBS_STATE]) == 28 and result["token_keys"] == []
+    assert list(result["policies"]) == ["latentfb", "mdn", "expert"]
     for name, p in result["policies"].items():
-        assert {"success", "ci_low", "ci_high", "auc", "n_episodes", "path"} <= set(p)
-        assert p["n_episodes"] == 3 and p["path"] == str(checkpoints[name])
+        assert {"success", "ci_low", "ci_high", "auc", "n_episodes", "path", "episode_success"} <= set(p)
+        assert p["n_episodes"] == 3 and p["path"] == (str(checkpoints[name]) if name != "expert" else None)
         assert all(lo <= s <= hi for s, lo, hi in zip(p["success"], p["ci_low"], p["ci_high"], strict=True))
-        assert len(p["success"]) == 2 and 0 <= p["auc"] <= 1
+        assert len(p["success"]) == 2 and 0 <= p["auc"] <= 1 and p["noise_keys"] == [OBS_STATE]
     table = (out / "robustness.md").read_text()
     assert (
         "| policy | σ=0 | σ=0.2 | AUC |" in table
         and "| latentfb (n=3) |" in table
+        and "| expert (scripted expert, reference) (n=3) |" in table
+        and f"Noise std reference (every row): dataset `{dataset}`" in table
         and "latentfb-robustness" in table
     )
     assert (out / "robustness.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -243,6 +251,7 @@ def test_feature_check_names_missing_and_misshaped_keys():
         ({"noise_scales": [0.0], "plant_noise_scale": -0.5}, "plant_noise_scale"),
         ({"noise_scales": [0.0], "n_episodes": 0}, "n_episodes"),
         ({"noise_scales": [0.0], "policy_names": ["a", "b"]}, "policy_names"),
+        ({"noise_scales": [0.0], "seed": -1}, "seed"),
     ],
 )
 def test_bad_arguments_fail_before_any_loading(kwargs, key):

@@ -1,10 +1,14 @@
 """Short in-process training on a known switching system: the ELBO must rise."""
 
+import json
+
 import numpy as np
+import pytest
 import torch
 from conftest import small_config
 
 from lerobot_latentfb.datasets import switching_system
+from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
 
 
@@ -80,3 +84,31 @@ def test_in_memory_training_builds_histories_for_the_lstm_backbone(switching_dat
     assert history["observation.state"].shape == (len(flat["action"]), 3, 2)
     torch.testing.assert_close(history["observation.state"][:, -1], flat["observation.state"])  # current frame last
     torch.testing.assert_close(history["observation.state"][0, 0], flat["observation.state"][0])  # padded at start
+
+
+def test_plateau_training_stops_when_held_out_demos_stop_improving(switching_dataset, tmp_path):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_latentfb import LatentFBConfig
+    from lerobot_latentfb.processor_latentfb import make_latentfb_pre_post_processors
+    from lerobot_latentfb.training import Plateau, held_out_metrics, normalised_frames, train_in_memory
+
+    train = LeRobotDataset("local/switching", root=switching_dataset, episodes=list(range(15)))
+    val = LeRobotDataset("local/switching", root=switching_dataset, episodes=list(range(15, 20)))
+    cfg = LatentFBConfig(head="mdn", n_skills=3, latent_dim=4, hidden_dims=(32, 32), device="cpu", optimizer_lr=3e-2)
+    plateau = Plateau(eval_every=20, patience=2, min_steps=40, max_steps=2000, rel_tol=0.5)
+    out = train_in_memory(cfg, train, 0, 64, 0, tmp_path / "run", False, val, plateau)
+    log = json.loads((tmp_path / "run" / "training_log.json").read_text())
+    settings, curve = log["settings"], log["log"]
+    # With a 50% improvement requirement the plateau comes long before the cap, after `patience` flat evals.
+    assert settings["plateau_step"] is not None and settings["plateau_step"] < plateau.max_steps
+    assert settings["steps"] == settings["plateau_step"] == curve[-1]["step"]
+    # The kept weights are those with the best held-out executed-action error, and they are what was saved.
+    best = min(curve, key=lambda r: r["val_action_mse"])
+    assert settings["kept_step"] == best["step"]
+    policy = LatentFBPolicy.from_pretrained(out)
+    preprocess, _ = make_latentfb_pre_post_processors(policy.config, dataset_stats=train.meta.stats)
+    again = held_out_metrics(policy, normalised_frames(val, preprocess))
+    assert abs(again["val_action_mse"] - best["val_action_mse"]) < 1e-5
+    with pytest.raises(LatentFBError, match="val_dataset"):
+        train_in_memory(cfg, train, 0, 64, 0, tmp_path / "bad", False, None, plateau)

@@ -81,9 +81,27 @@ def task_description(env: gym.Env) -> str:
         return str(env.get_wrapper_attr("task"))
 
 
-def rollout(env: gym.Env, expert: Expert, seed: int, key_map: dict[str, str]) -> Episode:
-    """Run one episode from `env.reset(seed=seed)`; success is the final step's `info['is_success']`."""
+# Salt of the DART execution-noise streams, so they share no draws with the env's reset RNG
+# (`default_rng(seed)`) or the evaluation noise.
+DART_SALT = 0x44415254
+
+
+def execution_noise_rng(seed: int) -> np.random.Generator:
+    """The execution-noise generator of the episode started from `seed`."""
+    return np.random.default_rng(np.random.SeedSequence([DART_SALT, seed]))
+
+
+def rollout(
+    env: gym.Env, expert: Expert, seed: int, key_map: dict[str, str], execution_noise: float = 0.0
+) -> Episode:
+    """Run one episode from `env.reset(seed=seed)`; success is the final step's `info['is_success']`.
+
+    DART (Laskey et al. 2017): with `execution_noise` > 0 the env executes the expert's action plus
+    N(0, execution_noise²) per dimension (env action units), while the CLEAN expert action is recorded, so
+    the demos visit off-nominal states with correct labels.
+    """
     state_key = next(raw for raw, key in key_map.items() if key == OBS_STATE)
+    noise = execution_noise_rng(seed)
     obs, info = env.reset(seed=seed)
     observations: dict[str, list[np.ndarray]] = {key: [] for key in key_map.values()}
     actions = []
@@ -93,7 +111,8 @@ def rollout(env: gym.Env, expert: Expert, seed: int, key_map: dict[str, str]) ->
             observations[key].append(np.asarray(obs[raw], dtype=np.float32))
         action = np.asarray(expert(obs[state_key]), dtype=np.float32)
         actions.append(action)
-        obs, _, terminated, truncated, info = env.step(action)
+        executed = action + execution_noise * noise.standard_normal(action.shape) if execution_noise else action
+        obs, _, terminated, truncated, info = env.step(executed.astype(np.float32))
         done = terminated or truncated
     return Episode(
         seed=seed,
@@ -104,16 +123,25 @@ def rollout(env: gym.Env, expert: Expert, seed: int, key_map: dict[str, str]) ->
     )
 
 
-def collect_episodes(env_cfg: EnvConfig, n_episodes: int, seed: int, progress: bool = True) -> list[Episode]:
-    """Episode i starts from seed `seed + i`."""
+def collect_episodes(
+    env_cfg: EnvConfig, n_episodes: int, seed: int, progress: bool = True, execution_noise: float = 0.0
+) -> list[Episode]:
+    """Episode i starts from seed `seed + i`; `execution_noise` > 0 collects DART demos (see `rollout`)."""
     if n_episodes < 1:
         raise LatentFBError("n_episodes", "an integer >= 1", str(n_episodes), "pass --n_episodes=200")
+    if not (isinstance(execution_noise, int | float) and np.isfinite(execution_noise) and execution_noise >= 0):
+        raise LatentFBError(
+            "execution_noise",
+            "a finite std ≥ 0 in env action units",
+            repr(execution_noise),
+            "pass --execution_noise=0.3 (DART) or 0 (clean demos)",
+        )
     expert = make_expert(env_cfg)
     vec, env = make_single_env(env_cfg)
     key_map = obs_key_map(env_cfg)
     try:
         seeds = tqdm(range(seed, seed + n_episodes), desc="expert rollouts", disable=not progress)
-        return [rollout(env, expert, s, key_map) for s in seeds]
+        return [rollout(env, expert, s, key_map, execution_noise) for s in seeds]
     finally:
         vec.close()
 

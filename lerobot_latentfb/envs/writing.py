@@ -176,6 +176,12 @@ class WritingEnvConfig(EnvConfig):
             raise LatentFBError("env.success_tolerance", "a number > 0", repr(self.success_tolerance), "use 0.6")
 
     @property
+    def token_keys(self) -> tuple[str, ...]:
+        """Observation keys that are task tokens (the letter one-hot), not measurements: robustness sweeps
+        leave them un-noised unless asked (`latentfb-robustness --noise_keys`)."""
+        return (OBS_ENV_STATE,)
+
+    @property
     def episode_length(self) -> int:
         return len(template_episode(self.letter)[0]) + self.margin_steps
 

@@ -37,21 +37,15 @@ def targets(result: dict[str, Any]) -> list[str]:
         lfb, mdn = t["demo"].get("latentfb"), t["demo"].get("mdn")
     if lfb:
         s0 = lfb["success0"][0]
-        lines.append(
-            f"- LatentFB(20) success at σ=0 ≥ 95%: {100 * s0:.1f}% → {'met' if s0 >= 0.95 else 'NOT met'}"
-        )
+        lines.append(f"- LatentFB(20) success at σ=0 ≥ 95%: {100 * s0:.1f}% → {'met' if s0 >= 0.95 else 'NOT met'}")
     for name, other in (("MDN(10)", mdn), ("BC", bc)):
         if lfb and other:
             gap = 100 * (lfb["auc"][0] - other["auc"][0])
-            lines.append(
-                f"- AUC LatentFB(20) − {name} ≥ +8 points: {gap:+.1f} → {'met' if gap >= 8 else 'NOT met'}"
-            )
+            lines.append(f"- AUC LatentFB(20) − {name} ≥ +8 points: {gap:+.1f} → {'met' if gap >= 8 else 'NOT met'}")
     lfb25, mdn25 = full.get("latentfb/0.25"), full.get("mdn/0.25")
     if lfb25 and mdn25:
         gap = 100 * (lfb25["auc"][0] - mdn25["auc"][0])
-        lines.append(
-            f"- 25% data, AUC LatentFB − MDN ≥ +10 points: {gap:+.1f} → {'met' if gap >= 10 else 'NOT met'}"
-        )
+        lines.append(f"- 25% data, AUC LatentFB − MDN ≥ +10 points: {gap:+.1f} → {'met' if gap >= 10 else 'NOT met'}")
     return lines
 
 

@@ -69,9 +69,7 @@ def check_features(name: str, policy_cfg: PreTrainedConfig, env_cfg: EnvConfig) 
 
 def state_keys(policy_cfg: PreTrainedConfig) -> list[str]:
     """The policy's non-image observation keys (`observation.state`, `observation.environment_state`...)."""
-    return sorted(
-        k for k, ft in policy_cfg.input_features.items() if ft.type in (FeatureType.STATE, FeatureType.ENV)
-    )
+    return sorted(k for k, ft in policy_cfg.input_features.items() if ft.type in (FeatureType.STATE, FeatureType.ENV))
 
 
 def load_policy(name: str, path: str | Path, env_cfg: EnvConfig, device: str | None = None) -> LoadedPolicy:

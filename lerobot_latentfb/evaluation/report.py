@@ -11,6 +11,29 @@ matplotlib.use("Agg")  # headless: no display on CI / servers
 import matplotlib.pyplot as plt  # noqa: E402
 
 
+def noise_lines(result: dict[str, Any]) -> list[str]:
+    """How the noise was defined: its std reference, the dimensions left unperturbed, the task tokens left
+    clean by default, and how noise and arms were seeded (results written before these keys: nothing)."""
+    ref = result.get("noise_reference")
+    if ref is None:
+        return []
+    skipped = "; ".join(f"`{k}` dims {dims}" for k, dims in ref["unperturbed_dims"].items() if dims) or "none"
+    tokens = ", ".join(f"`{k}`" for k in result.get("token_keys", [])) or "none declared by the env"
+    return [
+        f"Noise std reference (every row): {ref['kind']} `{ref['source']}`; per-key std vectors in "
+        f"robustness.json. Unperturbed dimensions (std < 1e-8): {skipped}. Task-token keys not noised by "
+        f"default: {tokens}.",
+        "",
+        f"Noise seeding: {result['noise_seeding']}. Arms: {result['arm_seeding']}.",
+        "",
+    ]
+
+
+def _row_label(name: str, p: dict[str, Any]) -> str:
+    reference = " (scripted expert, reference)" if p.get("type") == "scripted_expert" else ""
+    return f"{name}{reference} (n={p['n_episodes']})"
+
+
 def markdown(result: dict[str, Any]) -> str:
     """A policy × noise-scale table of success % [95% Wilson CI], with the AUC and the run's provenance."""
     scales = result["noise_scales"]
@@ -25,9 +48,10 @@ def markdown(result: dict[str, Any]) -> str:
         "",
         f"Episode seeds {result['episode_seeds'][0]}–{result['episode_seeds'][-1]} at every scale "
         f"({result['n_episodes_per_task']} per task, tasks {', '.join(result['tasks'])}); observation noise "
-        f"std = σ × training-data std; plant noise σ = {result['plant_noise_scale']:g}. "
+        f"std = σ × reference std; plant noise σ = {result['plant_noise_scale']:g}. "
         "Cells: success % [95% Wilson interval]; AUC: trapezoid area of success over the σ range / range.",
         "",
+        *noise_lines(result),
         "| policy | " + " | ".join(f"σ={s:g}" for s in scales) + " | AUC |",
         "|---|" + "---|" * (len(scales) + 1),
     ]
@@ -37,10 +61,11 @@ def markdown(result: dict[str, Any]) -> str:
             for s, lo, hi in zip(p["success"], p["ci_low"], p["ci_high"], strict=True)
         ]
         auc = "–" if p["auc"] is None else f"{100 * p['auc']:.1f}"
-        lines.append(f"| {name} (n={p['n_episodes']}) | " + " | ".join(cells) + f" | {auc} |")
+        lines.append(f"| {_row_label(name, p)} | " + " | ".join(cells) + f" | {auc} |")
+    checkpoints = {n: p["path"] for n, p in result["policies"].items() if p["path"] is not None}
     lines += [
         "",
-        "Checkpoints: " + "; ".join(f"{n}: `{p['path']}`" for n, p in result["policies"].items()),
+        "Checkpoints: " + "; ".join(f"{n}: `{path}`" for n, path in checkpoints.items()),
         "",
     ]
     return "\n".join(lines)
@@ -61,7 +86,7 @@ def plot(result: dict[str, Any], path: Path) -> None:
             alpha=0.2,
         )
     ax.set(
-        xlabel="observation noise σ (× training-data std)",
+        xlabel="observation noise σ (× reference std)",
         ylabel="success (%)",
         ylim=(0, 100),
         title=f"{result['env']}: success vs noise ({result['n_episodes_per_task']} episodes/scale)",

@@ -3,7 +3,12 @@
 Every (policy, scale) arm runs THE SAME episode seeds (`seed`, `seed + 1`, ...), so σ = 0 is the matched
 unperturbed control arm and the noise draws of an episode are the same standard normals at every scale
 (only multiplied by σ). Rollouts use lerobot-eval's own `rollout`, the policy's saved processors and the
-env's processors, so an arm at σ = 0 is an ordinary lerobot-eval run.
+env's processors, and each arm is seeded and built in eval_main's order (`set_seed`, envs, policy,
+processors), so an arm at σ = 0 is exactly `lerobot-eval --seed=<seed>`, stochastic policies included.
+
+One noise definition for every row: the std is σ × the per-dimension std of ONE reference (by default the
+first policy's normaliser stats), so policies trained on different data get the same absolute noise. An
+optional "expert" row runs the env's scripted expert through the same rollout loop, seeds and noise.
 """
 
 import os
@@ -11,39 +16,46 @@ import platform
 import shlex
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from contextlib import nullcontext
+from dataclasses import dataclass
+from functools import partial
 from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
+import numpy as np
 import torch
-from lerobot.configs import PreTrainedConfig
+from lerobot.configs import PolicyFeature, PreTrainedConfig
 from lerobot.envs import close_envs, make_env, make_env_pre_post_processors
 from lerobot.envs.configs import EnvConfig
+from lerobot.envs.utils import env_to_policy_features
+from lerobot.processor import PolicyProcessorPipeline, make_policy_processor_pipelines
 from lerobot.scripts.lerobot_eval import rollout
-from lerobot.utils.constants import ACTION
+from lerobot.utils.constants import ACTION, OBS_STATE
 from lerobot.utils.random_utils import set_seed
 from tqdm import tqdm
 
+from lerobot_latentfb.envs.experts import EXPERTS, Expert
 from lerobot_latentfb.errors import LatentFBError
-from lerobot_latentfb.evaluation.loading import (
-    LoadedPolicy,
-    check_features,
-    load_policy,
-    resolve_checkpoint,
-    state_keys,
-)
+from lerobot_latentfb.evaluation.loading import check_features, load_policy, resolve_checkpoint, state_keys
 from lerobot_latentfb.evaluation.noise import (
+    NOISE_SALT,
+    SEEDING,
     ActionNoiseStep,
     ObservationNoiseStep,
+    ReferenceStats,
     load_normalizer_stats,
+    load_reference_stats,
     noise_stds,
+    unperturbed_dims,
     validate_scale,
     with_noise,
 )
 from lerobot_latentfb.evaluation.stats import robustness_auc, wilson_interval
+
+EXPERT_NAME = "expert"  # the row of the scripted expert (`include_expert`)
+ARM_SEEDING = "per (row, σ) arm: set_seed(seed), make_env, make_policy, processors, rollouts (eval_main's order)"
 
 
 def episode_successes(success: torch.Tensor, done: torch.Tensor) -> list[bool]:
@@ -88,8 +100,10 @@ def _default_name(path: str | Path) -> str:
     return [p for p in Path(path).resolve().parts if p not in skip and not p.isdigit()][-1]
 
 
-def _check_inputs(names: Sequence[str], paths: Sequence, scales: Sequence, n_episodes: int, batch_size: int):
-    if not paths or len(names) != len(paths) or len(set(names)) != len(names):
+def _check_inputs(
+    names: Sequence[str], paths: Sequence, scales: Sequence, n_episodes: int, batch_size: int, expert: bool = False
+):
+    if (not paths and not expert) or len(names) != len(paths) or len(set(names)) != len(names):
         raise LatentFBError(
             "policy_names",
             f"{len(paths)} unique names, one per policy path (≥ 1)",
@@ -110,68 +124,239 @@ def _check_inputs(names: Sequence[str], paths: Sequence, scales: Sequence, n_epi
     return values
 
 
-def _noise_keys(name: str, cfg: PreTrainedConfig, requested: Sequence[str] | None) -> list[str]:
+def _check_seed(seed: object) -> int:
+    """Episode seeds seed, seed + 1, ... seed the env and (through SeedSequence) the noise: ints ≥ 0."""
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise LatentFBError("seed", "an integer ≥ 0", repr(seed), "pass --seed=1000")
+    return seed
+
+
+def env_token_keys(env_cfg: EnvConfig) -> tuple[str, ...]:
+    """The observation keys an env config declares as task tokens (one-hot ids, not measurements) with a
+    `token_keys` attribute; none by default. They are left un-noised unless named in `noise_keys`."""
+    return tuple(getattr(env_cfg, "token_keys", ()))
+
+
+def _noise_keys(
+    name: str, cfg: PreTrainedConfig, requested: Sequence[str] | None, token_keys: Sequence[str] = ()
+) -> list[str]:
     available = state_keys(cfg)
-    keys = list(requested) if requested else available
+    keys = list(requested) if requested else [k for k in available if k not in token_keys]
     if not keys or not set(keys) <= set(available):
         raise LatentFBError(
             f"noise_keys of policy {name!r}",
-            f"non-image policy inputs among {available}",
+            f"non-image policy inputs among {available} (task tokens {list(token_keys)} only if named)",
             repr(keys),
-            "omit --noise_keys to perturb every state/env-state input",
+            "omit --noise_keys to perturb every state/env-state input that is not a task token",
         )
     return keys
 
 
+def _check_std_shapes(name: str, features: dict[str, PolicyFeature], stds: dict[str, np.ndarray], source: str) -> None:
+    """The reference std of every noised key must have the shape of the row's feature."""
+    for key, std in stds.items():
+        expected = tuple(features[key].shape)
+        if std.shape != expected:
+            raise LatentFBError(
+                f"reference std of {key!r} for {name!r}",
+                f"shape {expected} (the feature's)",
+                f"shape {std.shape} in {source}",
+                "pass --reference_stats= of a checkpoint or dataset with the same features as the policies",
+            )
+
+
 def _prepare(
-    name: str, path: str | Path, env_cfg: EnvConfig, noise_keys: Sequence[str] | None, plant: float
+    name: str,
+    path: str | Path,
+    env_cfg: EnvConfig,
+    noise_keys: Sequence[str] | None,
+    plant: float,
+    reference: ReferenceStats | None = None,
 ) -> tuple[str, Path, dict, dict]:
-    """Check one checkpoint against the env and read its noise stds, without loading its weights."""
+    """Check one checkpoint against the env and read its noise stds from `reference` (default: its own
+    normaliser stats), without loading its weights."""
     ckpt = resolve_checkpoint(path)
     cfg = PreTrainedConfig.from_pretrained(ckpt)
     check_features(name, cfg, env_cfg)
-    stats = load_normalizer_stats(ckpt)
-    obs_stds = noise_stds(stats, _noise_keys(name, cfg, noise_keys), str(ckpt))
-    action_stds = noise_stds(stats, [ACTION], str(ckpt)) if plant > 0 else {}
+    ref = reference or ReferenceStats(str(ckpt), "checkpoint", load_normalizer_stats(ckpt))
+    obs_stds = noise_stds(ref.stats, _noise_keys(name, cfg, noise_keys, env_token_keys(env_cfg)), ref.source)
+    action_stds = noise_stds(ref.stats, [ACTION], ref.source) if plant > 0 else {}
+    _check_std_shapes(name, {**cfg.input_features, **cfg.output_features}, {**obs_stds, **action_stds}, ref.source)
     return name, ckpt, obs_stds, action_stds
 
 
-def _autocast(cfg: PreTrainedConfig):
-    """Mixed precision exactly when lerobot-eval would use it (`use_amp`)."""
-    return torch.autocast(device_type=torch.device(cfg.device).type) if cfg.use_amp else nullcontext()
+def _autocast(cfg: PreTrainedConfig | None):
+    """Mixed precision exactly when lerobot-eval would use it (`use_amp`); never for the scripted expert."""
+    if cfg is None or not cfg.use_amp:
+        return nullcontext()
+    return torch.autocast(device_type=torch.device(cfg.device).type)
+
+
+class ExpertPolicy(torch.nn.Module):
+    """A scripted expert (`envs.experts`, raw flat state → action) behind the part of the policy interface
+    lerobot's `rollout` uses (an nn.Module with `reset` and `select_action`)."""
+
+    def __init__(self, expert: Expert):
+        super().__init__()
+        self.expert = expert
+
+    def reset(self) -> None:
+        """Called at every rollout start; the experts are memoryless."""
+
+    def select_action(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """(B, A) float32 actions from the (B, D) raw, possibly noised, `observation.state`."""
+        states = batch[OBS_STATE].cpu().numpy()
+        return torch.from_numpy(np.stack([np.asarray(self.expert(s), dtype=np.float32) for s in states]))
+
+
+@dataclass
+class Actor:
+    """What one arm rolls out: a policy (or the expert) with its pre/post-processors."""
+
+    policy: torch.nn.Module
+    preprocessor: PolicyProcessorPipeline
+    postprocessor: PolicyProcessorPipeline
+    config: PreTrainedConfig | None  # None for the scripted expert
+
+    @property
+    def kind(self) -> str:
+        return "scripted_expert" if self.config is None else self.config.type
+
+    @property
+    def device(self) -> str:
+        return "cpu" if self.config is None else str(self.config.device)
+
+
+def _check_expert(env_cfg: EnvConfig) -> None:
+    if env_cfg.type not in EXPERTS:
+        raise LatentFBError(
+            "include_expert",
+            f"an env type with a scripted expert: {sorted(EXPERTS)}",
+            f"env.type={env_cfg.type!r}",
+            "drop --include_expert or register the env's expert in lerobot_latentfb.envs.experts.EXPERTS",
+        )
+
+
+def expert_actor(env_cfg: EnvConfig) -> Actor:
+    """The env's scripted expert with identity processors: it acts on the raw state the env returns."""
+    _check_expert(env_cfg)
+    pre, post = make_policy_processor_pipelines(input_steps=[], output_steps=[])
+    return Actor(ExpertPolicy(EXPERTS[env_cfg.type](env_cfg)), pre, post, None)
+
+
+def policy_actor(name: str, ckpt: Path, env_cfg: EnvConfig, device: str | None) -> Actor:
+    """A checkpoint loaded as eval_main loads it (make_policy, then its saved processors)."""
+    loaded = load_policy(name, ckpt, env_cfg, device)
+    return Actor(loaded.policy, loaded.preprocessor, loaded.postprocessor, loaded.config)
+
+
+def _expert_stds(
+    env_cfg: EnvConfig, noise_keys: Sequence[str] | None, reference: ReferenceStats, plant: float
+) -> tuple[dict, dict]:
+    """Reference noise stds of what the expert sees: it reads `observation.state` only, noised unless it is
+    a task token or `noise_keys` leaves it out."""
+    if noise_keys:
+        keys = [OBS_STATE] if OBS_STATE in noise_keys else []
+    else:
+        keys = [] if OBS_STATE in env_token_keys(env_cfg) else [OBS_STATE]
+    obs_stds = noise_stds(reference.stats, keys, reference.source)
+    action_stds = noise_stds(reference.stats, [ACTION], reference.source) if plant > 0 else {}
+    _check_std_shapes(EXPERT_NAME, env_to_policy_features(env_cfg), {**obs_stds, **action_stds}, reference.source)
+    return obs_stds, action_stds
+
+
+@dataclass
+class Row:
+    """One row of the table: how to build its actor, and its noise stds."""
+
+    name: str
+    build: Callable[[], Actor]
+    obs_stds: dict[str, np.ndarray]
+    action_stds: dict[str, np.ndarray]
+    path: str | None  # None for the scripted expert
+
+
+@dataclass
+class ArmResult:
+    tasks: list[str]
+    successes: list[bool]
+    actor: Actor
+    skill_switches: list[int] | None  # per episode: executed-skill changes (policies that count them)
 
 
 def _run_arm(
-    loaded: LoadedPolicy,
-    vec_envs: list[gym.vector.VectorEnv],
-    env_processors: tuple,
-    obs_noise: ObservationNoiseStep,
-    action_noise: ActionNoiseStep,
+    row: Row,
+    env_cfg: EnvConfig,
+    n_envs: int,
+    use_async_envs: bool,
+    scale: float,
+    plant: float,
     batches: list[tuple[list[int], int]],
     seed: int,
     bar: tqdm,
-) -> list[bool]:
-    """Successes of one (policy, scale) arm over all tasks and episode seeds."""
-    env_pre, env_post = with_noise(*env_processors, obs_noise, action_noise)
-    set_seed(seed)  # policy-internal sampling is matched across arms too
-    successes: list[bool] = []
-    for env in vec_envs:
-        for seeds, n_real in batches:
-            obs_noise.reseed(seeds)  # reseeded with the very seeds rollout() resets the sub-envs with
-            action_noise.reseed(seeds)
-            data = rollout(
-                env=env,
-                policy=loaded.policy,
-                env_preprocessor=env_pre,
-                env_postprocessor=env_post,
-                preprocessor=loaded.preprocessor,
-                postprocessor=loaded.postprocessor,
-                seeds=seeds,
-            )
-            batch = episode_successes(data["success"], data["done"])[:n_real]
-            successes += batch
-            bar.update(n_real)
-    return successes
+    n_arms: int,
+) -> ArmResult:
+    """Successes of one (row, scale) arm over all tasks and episode seeds, set up as eval_main does.
+
+    eval_main seeds BEFORE it builds the envs and the policy, and building a policy draws from the torch RNG
+    (parameter init before the weights are loaded): so a stochastic policy only replays lerobot-eval's
+    actions if each arm repeats that whole sequence, fresh envs and policy included.
+    """
+    set_seed(seed)
+    envs = make_env(env_cfg, n_envs=n_envs, use_async_envs=use_async_envs)
+    try:
+        actor = row.build()
+        env_processors = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=actor.config)
+        obs_noise, action_noise = ObservationNoiseStep(row.obs_stds, scale), ActionNoiseStep(row.action_stds, plant)
+        env_pre, env_post = with_noise(*env_processors, obs_noise, action_noise)
+        tasks = [(suite, task_id) for suite, group in envs.items() for task_id in group]
+        if bar.total is None:  # the number of tasks is known once the first arm has built the envs
+            bar.total = n_arms * len(tasks) * sum(n for _, n in batches)
+            bar.refresh()
+        successes: list[bool] = []
+        switches: list[int] | None = []
+        with torch.no_grad(), _autocast(actor.config):
+            for suite, task_id in tasks:
+                for seeds, n_real in batches:
+                    obs_noise.reseed(seeds)  # reseeded with the very seeds rollout() resets the sub-envs with
+                    action_noise.reseed(seeds)
+                    data = rollout(
+                        env=envs[suite][task_id],
+                        policy=actor.policy,
+                        env_preprocessor=env_pre,
+                        env_postprocessor=env_post,
+                        preprocessor=actor.preprocessor,
+                        postprocessor=actor.postprocessor,
+                        seeds=seeds,
+                    )
+                    successes += episode_successes(data["success"], data["done"])[:n_real]
+                    # latentfb policies count their skill changes since rollout()'s reset (fixed-horizon envs)
+                    counted = getattr(actor.policy, "skill_switches", None)
+                    switches = (
+                        switches + counted[:n_real].tolist() if switches is not None and counted is not None else None
+                    )
+                    bar.update(n_real)
+    finally:
+        close_envs(envs)
+    return ArmResult([f"{suite}/{task_id}" for suite, task_id in tasks], successes, actor, switches)
+
+
+def _reference(reference_stats: str | Path | None, first_ckpt: Path | None) -> ReferenceStats:
+    """The stats every row's noise std comes from: `reference_stats`, else the first policy's checkpoint."""
+    if reference_stats is None:
+        return ReferenceStats(str(first_ckpt), "checkpoint", load_normalizer_stats(first_ckpt))
+    return load_reference_stats(reference_stats)
+
+
+def _noise_record(reference: ReferenceStats, rows: list[Row]) -> dict[str, Any]:
+    """What the noise was: its std source and, per noised key, the std vector and the unperturbed dims."""
+    stds = {k: v for row in rows for k, v in {**row.obs_stds, **row.action_stds}.items()}
+    return {
+        "source": reference.source,
+        "kind": reference.kind,
+        "std": {key: std.tolist() for key, std in sorted(stds.items())},
+        "unperturbed_dims": unperturbed_dims(stds),
+    }
 
 
 def evaluate_robustness(
@@ -189,86 +374,109 @@ def evaluate_robustness(
     device: str | None = None,
     command: str | None = None,
     progress: bool = True,
+    reference_stats: str | Path | None = None,
+    include_expert: bool = False,
 ) -> dict[str, Any]:
     """Evaluate each policy at each observation-noise scale on the same `n_episodes` episode seeds.
 
     Args:
         policy_paths: `pretrained_model` folders (or lerobot-train output dirs) of any LeRobot policies.
         env_cfg: the LeRobot env config (any type); every task of it is evaluated and pooled.
-        noise_scales: strictly increasing σ ≥ 0; the noise std is σ × the training-data std per dimension.
+        noise_scales: strictly increasing σ ≥ 0; the noise std is σ × the reference std per dimension.
         policy_names: labels for the report (default: the checkpoint folder names).
         plant_noise_scale: σ of Gaussian noise on the executed action (× action std), at every scale.
-        noise_keys: observation keys to perturb (default: every state / env-state input of the policy).
+        noise_keys: observation keys to perturb (default: every state / env-state input of the policy that
+            the env does not declare a task token, `env_cfg.token_keys`).
         batch_size: episodes run side by side in one vector env.
         device: overrides the checkpoint's `device` (e.g. "cpu").
         command: recorded in the result (default: this process's command line).
+        reference_stats: a `pretrained_model` folder or a LeRobotDataset root whose std defines the noise of
+            EVERY row (default: the first policy's checkpoint). Dimensions with std < 1e-8 get no noise.
+        include_expert: add a row "expert": the env's scripted expert (`envs.experts.EXPERTS`) on the same
+            rollout loop, seeds and (reference-std) noise on the raw state it reads.
 
     Returns:
-        A JSON-able dict: `noise_scales`, `episode_seeds`, `command`, `machine`, env info, and under
-        `policies[name]`: `success`, `ci_low`, `ci_high` (Wilson 95%) per scale as fractions, `auc` (fraction;
-        None with a single scale), `n_episodes` (per scale, all tasks), `episode_success` per scale, `path`.
+        A JSON-able dict: `noise_scales`, `episode_seeds`, `command`, `machine`, env info, `noise_reference`
+        (`source`, `kind`, `std` and `unperturbed_dims` per key), `token_keys`, `noise_seeding`, `noise_salt`,
+        `arm_seeding`, and under `policies[name]`: `success`, `ci_low`, `ci_high` (Wilson 95%) per scale as
+        fractions, `auc` (fraction; None with a single scale), `n_episodes` (per scale, all tasks),
+        `episode_success` per scale, `noise_keys`, `path` (None for the expert), `type`.
     """
     names = list(policy_names) if policy_names else [_default_name(p) for p in policy_paths]
-    scales = _check_inputs(names, policy_paths, noise_scales, n_episodes, batch_size)
+    scales = _check_inputs(names, policy_paths, noise_scales, n_episodes, batch_size, include_expert)
     plant = validate_scale(plant_noise_scale, "plant_noise_scale")
+    seed = _check_seed(seed)
+    if include_expert:
+        _check_expert(env_cfg)
+        if EXPERT_NAME in names:
+            raise LatentFBError(
+                "policy_names",
+                f"names other than {EXPERT_NAME!r} (the scripted expert's row)",
+                repr(names),
+                "rename that policy with --policy_names",
+            )
     # Fail fast on every checkpoint (features, stats) before the first rollout.
-    prepared = [
-        _prepare(name, path, env_cfg, noise_keys, plant)
-        for name, path in zip(names, policy_paths, strict=True)
-    ]
+    if not policy_paths and reference_stats is None:
+        raise LatentFBError(
+            "reference_stats", "the stats that define the expert-only row's noise", "None",
+            "pass --reference_stats=<the training dataset root> or a policy path",
+        )  # fmt: skip
+    reference = _reference(reference_stats, resolve_checkpoint(policy_paths[0]) if policy_paths else None)
+    rows = []
+    for name, path in zip(names, policy_paths, strict=True):
+        _, ckpt, obs_stds, action_stds = _prepare(name, path, env_cfg, noise_keys, plant, reference)
+        rows.append(Row(name, partial(policy_actor, name, ckpt, env_cfg, device), obs_stds, action_stds, str(ckpt)))
+    if include_expert:
+        expert_stds = _expert_stds(env_cfg, noise_keys, reference, plant)
+        rows.append(Row(EXPERT_NAME, partial(expert_actor, env_cfg), *expert_stds, None))
 
     episode_seeds = [seed + i for i in range(n_episodes)]
-    batches = seed_batches(episode_seeds, min(batch_size, n_episodes))
-    envs = make_env(env_cfg, n_envs=min(batch_size, n_episodes), use_async_envs=use_async_envs)
-    tasks = [(suite, task_id) for suite, group in envs.items() for task_id in group]
-    vec_envs = [envs[suite][task_id] for suite, task_id in tasks]
+    n_envs = min(batch_size, n_episodes)
+    batches = seed_batches(episode_seeds, n_envs)
     result: dict[str, Any] = {
         "env": env_cfg.type,
         "env_task": env_cfg.task,
-        "tasks": [f"{suite}/{task_id}" for suite, task_id in tasks],
+        "tasks": [],
         "noise_scales": scales,
         "plant_noise_scale": plant,
         "episode_seeds": episode_seeds,
         "n_episodes_per_task": n_episodes,
-        "batch_size": min(batch_size, n_episodes),
+        "batch_size": n_envs,
+        "noise_reference": _noise_record(reference, rows),
+        "token_keys": list(env_token_keys(env_cfg)),
+        "noise_seeding": SEEDING,
+        "noise_salt": NOISE_SALT,
+        "arm_seeding": ARM_SEEDING,
         "command": command if command is not None else shlex.join(sys.argv),
         "machine": machine_info(),
         "policies": {},
     }
-    total = len(prepared) * len(scales) * len(tasks) * n_episodes
-    try:
-        with tqdm(total=total, desc="episodes", unit="ep", disable=not progress) as bar:
-            for name, ckpt, obs_stds, action_stds in prepared:
-                loaded = load_policy(name, ckpt, env_cfg, device)
-                env_processors = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=loaded.config)
-                start, per_scale = time.perf_counter(), []
-                with torch.no_grad(), _autocast(loaded.config):
-                    for scale in scales:
-                        bar.set_description(f"{name} σ={scale:g}")
-                        obs_noise, action_noise = (
-                            ObservationNoiseStep(obs_stds, scale),
-                            ActionNoiseStep(action_stds, plant),
-                        )
-                        arm = _run_arm(
-                            loaded, vec_envs, env_processors, obs_noise, action_noise, batches, seed, bar
-                        )
-                        per_scale.append(arm)
-                result["policies"][name] = _summary(loaded, scales, per_scale, time.perf_counter() - start)
-                result["policies"][name]["noise_keys"] = sorted(obs_stds)
-    finally:
-        close_envs(envs)
+    n_arms = len(rows) * len(scales)
+    with tqdm(total=None, desc="episodes", unit="ep", disable=not progress) as bar:
+        for row in rows:
+            start, per_scale, per_scale_switches = time.perf_counter(), [], []
+            for scale in scales:
+                bar.set_description(f"{row.name} σ={scale:g}")
+                arm = _run_arm(row, env_cfg, n_envs, use_async_envs, scale, plant, batches, seed, bar, n_arms)
+                result["tasks"] = arm.tasks
+                per_scale.append(arm.successes)
+                per_scale_switches.append(arm.skill_switches)
+            summary = _summary(row.path, arm.actor, scales, per_scale, time.perf_counter() - start)
+            result["policies"][row.name] = {**summary, "noise_keys": sorted(row.obs_stds)}
+            if all(s is not None for s in per_scale_switches):
+                result["policies"][row.name]["episode_skill_switches"] = per_scale_switches
     return result
 
 
-def _summary(loaded: LoadedPolicy, scales: list[float], per_scale: list[list[bool]], seconds: float) -> dict:
+def _summary(path: str | None, actor: Actor, scales: list[float], per_scale: list[list[bool]], seconds: float) -> dict:
     n = len(per_scale[0])
     counts = [sum(s) for s in per_scale]
     intervals = [wilson_interval(k, n) for k in counts]
     success = [k / n for k in counts]
     return {
-        "path": str(loaded.path),
-        "type": loaded.config.type,
-        "device": str(loaded.config.device),
+        "path": path,
+        "type": actor.kind,
+        "device": actor.device,
         "n_episodes": n,
         "success": success,
         "ci_low": [lo for lo, _ in intervals],

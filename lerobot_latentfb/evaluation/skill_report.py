@@ -87,9 +87,7 @@ def skill_summary(episodes: Sequence[EpisodeLatents], n_skills: int, n_words: in
         "n_episodes": len(episodes),
         "n_steps": int(sum(len(s) for s in sequences)),
         "skills_used_overall": [int(c) for c in np.flatnonzero(usage.sum(0))],
-        "per_episode_mean_std": {
-            name: ss.mean_over_episodes([r[name] for r in rows]) for name in EPISODE_STATS
-        },
+        "per_episode_mean_std": {name: ss.mean_over_episodes([r[name] for r in rows]) for name in EPISODE_STATS},
         "per_task_mean_std": {
             name: ss.mean_over_episodes([t[name] for t in per_task.values()])
             for name in ("skills_used_in_task", *EPISODE_STATS)
@@ -175,9 +173,7 @@ def write_skill_report(
     shown = list(episodes[:max_plot_episodes])
     figures = {
         "timeline": skill_plots.plot_timeline(shown, n_skills, output_dir / "skills_timeline.png"),
-        "latent_pca": skill_plots.plot_latent_pca(
-            episodes, goals, n_skills, output_dir / "skills_latent_pca.png"
-        ),
+        "latent_pca": skill_plots.plot_latent_pca(episodes, goals, n_skills, output_dir / "skills_latent_pca.png"),
         "transitions": skill_plots.plot_transition_matrix(
             np.asarray(summary["transition_probabilities"]),
             summary["skills_used_overall"],

@@ -104,9 +104,7 @@ def transition_matrix(sequences: Sequence[np.ndarray], n_skills: int) -> tuple[n
     return counts, np.divide(counts, rows, out=np.zeros(counts.shape), where=rows > 0)
 
 
-def usage_by_task(
-    sequences: Sequence[np.ndarray], tasks: Sequence[str], n_skills: int
-) -> tuple[list[str], np.ndarray]:
+def usage_by_task(sequences: Sequence[np.ndarray], tasks: Sequence[str], n_skills: int) -> tuple[list[str], np.ndarray]:
     """Skill usage per task: the sorted distinct tasks and U (n_tasks, C), U[k, c] = number of steps of
     the episodes of task k spent in skill c."""
     sequences = check_sequences(sequences, n_skills)

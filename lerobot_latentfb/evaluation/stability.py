@@ -147,11 +147,7 @@ def analyse_skills(
     skills = np.asarray(skills)
     n_skills, s = goals.shape
     shapes_ok = skills.shape == (len(z),) and gains.shape == (n_skills, u.shape[1], s) and z.shape[1] == s
-    if (
-        not shapes_ok
-        or not np.issubdtype(skills.dtype, np.integer)
-        or not np.all((skills >= 0) & (skills < n_skills))
-    ):
+    if not shapes_ok or not np.issubdtype(skills.dtype, np.integer) or not np.all((skills >= 0) & (skills < n_skills)):
         raise LatentFBError(
             "skills, goals, gains",
             f"skills ({len(z)},) in [0, C), goals (C, {z.shape[1]}), gains (C, {u.shape[1]}, {z.shape[1]})",
@@ -219,9 +215,7 @@ def frechet_distance_samples(x: np.ndarray, y: np.ndarray) -> float:
     return frechet_distance(*gaussian_fit(x), *gaussian_fit(y))
 
 
-def frechet_per_step(
-    rollouts: Sequence[np.ndarray], demos: Sequence[np.ndarray], min_episodes: int = 2
-) -> np.ndarray:
+def frechet_per_step(rollouts: Sequence[np.ndarray], demos: Sequence[np.ndarray], min_episodes: int = 2) -> np.ndarray:
     """Fréchet distance at each time step t between the latents {z_t} of rollout episodes and of demo
     episodes (the curves of Fig. 6). Each episode is (T_i, S); at step t only episodes longer than t
     count, and the curve stops at the first t where either side has fewer than `min_episodes` (≥ 2)."""

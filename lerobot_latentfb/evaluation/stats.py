@@ -39,13 +39,10 @@ def robustness_auc(scales: Sequence[float], success: Sequence[float]) -> float:
         success: success rate at each scale.
     """
     if len(scales) != len(success) or len(scales) < 2:
-        raise ValueError(
-            f"need >= 2 scales and one success value per scale, got {len(scales)}/{len(success)}"
-        )
+        raise ValueError(f"need >= 2 scales and one success value per scale, got {len(scales)}/{len(success)}")
     if any(b <= a for a, b in zip(scales, scales[1:], strict=False)):
         raise ValueError(f"scales must be strictly increasing, got {list(scales)}")
     area = sum(
-        (x1 - x0) * (y0 + y1) / 2
-        for x0, x1, y0, y1 in zip(scales, scales[1:], success, success[1:], strict=False)
+        (x1 - x0) * (y0 + y1) / 2 for x0, x1, y0, y1 in zip(scales, scales[1:], success, success[1:], strict=False)
     )
     return area / (scales[-1] - scales[0])

@@ -3,6 +3,7 @@
     latentfb-bench --preset=quick   # ≤ 30 min on 2 cores: fewer seeds, skills and fractions
     latentfb-bench --preset=full    # the paper's grid: C ∈ {5,10,20,100}, 4 fractions, 5 seeds
     latentfb-bench --preset=demo    # `make demo`: 200 demos, LatentFB(20) vs MDN(10), 4 noise scales
+    latentfb-bench --preset=study   # the powered study (tuning, plateau training, paired inference): STUDY.md
 
 Writes results.json, RESULTS.md and PNGs into --output_dir (default benchmarks/fetchpush/<preset>,
 outputs/demo for the demo);
@@ -18,12 +19,15 @@ import draccus
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.fetchpush_bench import PRESETS, run_benchmark, shell_command
 from lerobot_latentfb.evaluation.fetchpush_report import write_results
+from lerobot_latentfb.evaluation.study import PRESETS as STUDY_PRESETS
+from lerobot_latentfb.evaluation.study import run_study
+from lerobot_latentfb.evaluation.study_report import write_study
 
 
 @dataclass
 class BenchConfig:
     benchmark: str = "fetchpush"  # the only benchmark so far
-    preset: str = "quick"  # demo | quick | full
+    preset: str = "quick"  # demo | quick | full | study | study_tiny
     output_dir: Path | None = None  # default benchmarks/fetchpush/<preset> (outputs/demo for the demo)
     work_dir: Path = Path("outputs/bench/fetchpush")  # datasets + checkpoints (reused on rerun)
     report_only: bool = False  # rewrite RESULTS.md and the PNGs from an existing results.json, run nothing
@@ -33,16 +37,32 @@ def main(argv: list[str] | None = None) -> None:
     cfg = draccus.parse(BenchConfig, args=argv)
     if cfg.benchmark != "fetchpush":
         raise LatentFBError("benchmark", "'fetchpush'", repr(cfg.benchmark), "pass --benchmark=fetchpush")
-    if cfg.preset not in PRESETS:
-        raise LatentFBError("preset", f"one of {sorted(PRESETS)}", repr(cfg.preset), "pass --preset=quick")
+    if cfg.preset not in {**PRESETS, **STUDY_PRESETS}:
+        known = sorted({**PRESETS, **STUDY_PRESETS})
+        raise LatentFBError("preset", f"one of {known}", repr(cfg.preset), "pass --preset=quick")
     default = Path("outputs/demo") if cfg.preset == "demo" else Path("benchmarks/fetchpush") / cfg.preset
     output_dir = cfg.output_dir or default
+    if cfg.preset in STUDY_PRESETS:
+        study(cfg, output_dir)
+        return
     if cfg.report_only:
         result = json.loads((output_dir / "results.json").read_text())
         result["report_command"] = shell_command()
     else:
         result = run_benchmark(cfg.preset, output_dir, cfg.work_dir / cfg.preset, shell_command())
     path = write_results(result, output_dir)
+    print(path.read_text())
+    print(f"report: {path}\nplots: {sorted(str(p) for p in output_dir.glob('*.png'))}")
+
+
+def study(cfg: BenchConfig, output_dir: Path) -> None:
+    """The study presets write study.json, STUDY.md, study_report.json and PNGs."""
+    if cfg.report_only:
+        result = json.loads((output_dir / "study.json").read_text())
+        result["report_command"] = shell_command()
+    else:
+        result = run_study(cfg.preset, output_dir, cfg.work_dir / cfg.preset, shell_command())
+    path = write_study(result, output_dir)
     print(path.read_text())
     print(f"report: {path}\nplots: {sorted(str(p) for p in output_dir.glob('*.png'))}")
 

@@ -2,7 +2,8 @@
 
     latentfb-collect --env.type=fetch_push --n_episodes=200 --seed=0 --root=data/fetch_push
 
-Episode i uses seed `seed + i`. Only successful episodes are kept unless `--keep_failed=true`.
+Episode i uses seed `seed + i`. `--execution_noise=0.3` records DART demos (noisy execution, clean
+expert labels). Only successful episodes are kept unless `--keep_failed=true`.
 Without `--root` the dataset goes to `$HF_LEROBOT_HOME/<repo_id>`, where lerobot-train finds it.
 """
 
@@ -37,6 +38,9 @@ class CollectConfig:
     repo_id: str = "local/fetch_push"
     # Also write the episodes where the expert failed (by default they are dropped).
     keep_failed: bool = False
+    # DART: std of Gaussian noise added to the EXECUTED action (env action units); the clean expert action
+    # is recorded. 0 = noiseless demos. FetchPush: 0.3 keeps ~83% of the episodes.
+    execution_noise: float = 0.0
     # Show tqdm progress bars.
     progress: bool = True
 
@@ -48,7 +52,7 @@ class CollectConfig:
 def run(cfg: CollectConfig) -> Path:
     """Collect, filter and write; returns the dataset folder."""
     root = check_new_root(cfg.dataset_root)  # before the rollouts, not after them
-    episodes = collect_episodes(cfg.env, cfg.n_episodes, cfg.seed, progress=cfg.progress)
+    episodes = collect_episodes(cfg.env, cfg.n_episodes, cfg.seed, cfg.progress, cfg.execution_noise)
     n_success = sum(e.success for e in episodes)
     print(f"expert success: {n_success}/{len(episodes)} ({100 * n_success / len(episodes):.1f}%)")
     if not cfg.keep_failed:

@@ -3,7 +3,7 @@
     latentfb-robustness --policy_paths='[out/a/checkpoints/last/pretrained_model,out/b]' \\
         --policy_names='[latentfb,mdn]' --env.type=fetch_push \\
         --noise_scales='[0,0.05,0.1,0.15,0.2,0.25,0.3]' --n_episodes=50 --seed=1000 \\
-        --output_dir=outputs/robustness/fetch_push
+        --output_dir=outputs/robustness/fetch_push [--reference_stats=<ckpt or dataset root>] [--include_expert=true]
 
 Writes robustness.json, robustness.md and robustness.png into --output_dir.
 """
@@ -30,9 +30,12 @@ class RobustnessConfig:
     env: EnvConfig  # any LeRobot env type: --env.type=fetch_push | pusht | metaworld ...
     policy_paths: list[str] = field(default_factory=list)  # pretrained_model folders or train output dirs
     policy_names: list[str] | None = None  # report labels, one per path (default: run folder names)
-    noise_scales: list[float] = field(default_factory=lambda: list(PAPER_SCALES))  # σ, × training std
+    noise_scales: list[float] = field(default_factory=lambda: list(PAPER_SCALES))  # σ, × reference std
     plant_noise_scale: float = 0.0  # σ of noise on the executed action (× action std), at every scale
-    noise_keys: list[str] | None = None  # observation keys to perturb (default: all state/env-state inputs)
+    noise_keys: list[str] | None = None  # keys to perturb (default: state/env-state inputs but the env's tokens)
+    # pretrained_model folder or LeRobotDataset root whose std defines everyone's noise (default: 1st policy)
+    reference_stats: str | None = None
+    include_expert: bool = False  # add the env's scripted expert as row "expert", under the same noise
     n_episodes: int = 50  # per scale (and per task), the same seeds at every scale
     seed: int = 1000  # episode seeds are seed, seed + 1, ... (as lerobot-eval's --seed)
     batch_size: int = 10  # episodes run side by side in one vector env
@@ -55,6 +58,8 @@ def run(cfg: RobustnessConfig) -> dict:
         batch_size=cfg.batch_size,
         use_async_envs=cfg.use_async_envs,
         device=cfg.device,
+        reference_stats=cfg.reference_stats,
+        include_expert=cfg.include_expert,
     )
     paths = write_report(result, cfg.output_dir)
     logging.info("Wrote %s", ", ".join(str(p) for p in paths.values()))

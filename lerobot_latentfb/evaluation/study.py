@@ -1,0 +1,323 @@
+"""The FetchPush study: why LatentFB trails its baselines, with experiments that tell differences from noise.
+
+One command (`latentfb-bench --preset=study`) runs, resumably (finished models and evaluations are kept):
+  1. data: clean scripted-expert demos and DART demos (noisy execution, clean labels), each with the last
+     `val_fraction` of its episodes held out for the plateau criterion;
+  2. tuning: every head gets the SAME number of configurations (`tuning[head]`), one training seed, trained on
+     DART demos to its held-out plateau, evaluated on the TUNING episode seeds; the best AUC is chosen per head;
+  3. the main arms, each with `seeds` training seeds, to the plateau, evaluated on the EVAL episode seeds
+     (never used for a decision), the same seeds for every arm and σ, with the scripted expert as a row;
+  4. `study.json` with every per-episode outcome; STUDY.md and PNGs come from `study_report`.
+Noise has one definition for every arm: σ × the clean dataset's per-dimension std.
+"""
+
+import json
+import multiprocessing as mp
+import os
+import shutil
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import datasets
+import torch
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from tqdm import tqdm
+
+from lerobot_latentfb.configuration_latentfb import LatentFBConfig
+from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
+from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
+from lerobot_latentfb.evaluation.fetchpush_bench import _commit
+from lerobot_latentfb.evaluation.paired import auc_of_curves
+from lerobot_latentfb.evaluation.robustness import evaluate_robustness, machine_info
+from lerobot_latentfb.training import Plateau, train_in_memory
+
+TUNING_SEED = 100_000  # tuning episodes: decisions are made here
+STUDY_EVAL_SEED = 300_000  # evaluation episodes: reported, never used for a decision
+Settings = tuple[tuple[str, Any], ...]  # LatentFBConfig overrides, hashable
+
+
+@dataclass(frozen=True)
+class Model:
+    """One trained model: head, data ('clean' | 'dart'), config overrides, data fraction, training seed."""
+
+    head: str
+    data: str
+    settings: Settings = ()
+    fraction: float = 1.0
+    seed: int = 0
+
+    @property
+    def label(self) -> str:
+        """The arm this model belongs to (every field but the seed)."""
+        extra = "".join(f"_{k}={v}" for k, v in self.settings)
+        frac = "" if self.fraction == 1.0 else f"_f{int(100 * self.fraction)}"
+        return f"{self.head}_{self.data}{frac}{extra}"
+
+    @property
+    def name(self) -> str:
+        return f"{self.label}_s{self.seed}"
+
+
+@dataclass(frozen=True)
+class Arm:
+    """What is evaluated: the models of one label, optionally with execution overrides (no retraining)."""
+
+    model: Model  # its seed is ignored: every training seed of the preset is evaluated
+    execution: Settings = ()
+
+    @property
+    def label(self) -> str:
+        return self.model.label + "".join(f"+{k}={v}" for k, v in self.execution)
+
+
+@dataclass
+class StudyPreset:
+    n_demos: int  # expert episodes attempted per dataset (seeds 0 … n_demos − 1); failures are dropped
+    dart_noise: float  # DART execution-noise std (env action units)
+    val_fraction: float  # last episodes of each dataset held out for the plateau criterion
+    batch_size: int
+    plateau: Plateau
+    noise_scales: tuple[float, ...]
+    tuning: dict[str, tuple[dict[str, Any], ...]]  # per head, the same number of configurations
+    tune_episodes: int  # per σ, on TUNING_SEED …
+    eval_episodes: int  # per σ, on STUDY_EVAL_SEED …
+    seeds: tuple[int, ...]  # training seeds of every main arm
+    fractions: tuple[float, ...] = ()  # extra data fractions (DART) for latentfb and mdn
+    persistence: float = 1.0  # the hysteresis margin tested in (d), nats
+    workers: int = 2
+
+
+BASE = {"optimizer_lr": 1e-3}  # shared by every head before tuning (the quick preset's rate)
+# The ELBO weights of the earlier benchmark (recon 0.1, KL(z) 0.1): latentfb's starting point, tested
+# against the paper's (1, 1) in tuning and in (c); named options of LatentFBConfig.
+HEAD_BASE = {"latentfb": {"recon_weight": 0.1, "kl_z_weight": 0.1}}
+PAPER_ELBO = {"recon_weight": 1.0, "kl_z_weight": 1.0}
+
+
+def canonical(head: str, settings: dict[str, Any]) -> Settings:
+    """Overrides in a fixed order, without those equal to the head's starting point (one label per config)."""
+    base = {**BASE, **HEAD_BASE.get(head, {})}
+    return tuple(sorted((k, v) for k, v in settings.items() if base.get(k, object()) != v))
+
+
+LR3 = {"optimizer_lr": 3e-4}
+TUNING = {  # three configurations per head: the same tuning budget for every head
+    "bc": ({}, LR3, {"hidden_dims": (512, 512)}),
+    "mdn": ({}, LR3, {"n_skills": 10}),
+    "mdn_fb": ({}, LR3, {"n_skills": 10}),
+    "latentfb": ({}, LR3, PAPER_ELBO),
+}
+PRESETS = {
+    "study": StudyPreset(1000, 0.3, 0.1, 256, Plateau(), (0.0, 0.1, 0.2, 0.3), TUNING, 50, 100, (0, 1, 2),
+                         fractions=(0.25,)),
+    "study_tiny": StudyPreset(8, 0.3, 0.25, 32, Plateau(eval_every=10, patience=1, min_steps=10, max_steps=30),
+                              (0.0, 0.3), {h: ({}, LR3) for h in TUNING}, 2, 2, (0, 1)),
+}  # fmt: skip
+
+
+def collect_data(root: Path, n_demos: int, execution_noise: float) -> int:
+    """Expert demos into `root` (kept if it exists); returns the number of (successful) episodes."""
+    if not (root / "meta" / "info.json").is_file():
+        datasets.disable_progress_bars()  # HF datasets prints one "Map" bar per saved episode
+        env_cfg = FetchPushEnvConfig()
+        episodes = collect_episodes(env_cfg, n_demos, seed=0, execution_noise=execution_noise)
+        tmp = root.with_name(root.name + ".tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
+        write_dataset([e for e in episodes if e.success], env_cfg, "local/fetch_push", tmp)
+        tmp.rename(root)  # atomic: a half-written dataset is never taken for a finished one
+    return json.loads((root / "meta" / "info.json").read_text())["total_episodes"]
+
+
+def config_for(model: Model) -> LatentFBConfig:
+    settings = {**BASE, **HEAD_BASE.get(model.head, {}), **dict(model.settings)}
+    return LatentFBConfig(head=model.head, device="cpu", push_to_hub=False, **settings)
+
+
+def train_model(model: Model, preset: StudyPreset, data_root: Path, n_episodes: int, out: Path) -> Path:
+    """Train one model to its held-out plateau in a worker (skipped when its checkpoint exists)."""
+    ckpt = out / "pretrained_model"
+    if (ckpt / "model.safetensors").is_file():
+        return ckpt
+    torch.set_num_threads(1)
+    datasets.disable_progress_bars()
+    n_val = max(1, round(preset.val_fraction * n_episodes))
+    n_train = max(1, round(model.fraction * (n_episodes - n_val)))
+    train_set = LeRobotDataset("local/fetch_push", root=data_root, episodes=list(range(n_train)))
+    val_set = LeRobotDataset("local/fetch_push", root=data_root, episodes=list(range(n_episodes - n_val, n_episodes)))
+    tmp = out.with_name(out.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    train_in_memory(config_for(model), train_set, 0, preset.batch_size, model.seed, tmp, False, val_set,
+                    preset.plateau)  # fmt: skip
+    shutil.rmtree(out, ignore_errors=True)
+    tmp.rename(out)  # atomic: only finished models count
+    return ckpt
+
+
+def variant(ckpt: Path, execution: Settings, out: Path) -> Path:
+    """A checkpoint folder with the same weights and processors and execution overrides in config.json."""
+    if not execution:
+        return ckpt
+    out.mkdir(parents=True, exist_ok=True)
+    for f in ckpt.iterdir():
+        if f.name != "config.json" and not (out / f.name).exists():
+            os.symlink(f.resolve(), out / f.name)
+    config = json.loads((ckpt / "config.json").read_text())
+    config.update(dict(execution))
+    (out / "config.json").write_text(json.dumps(config, indent=2))
+    return out
+
+
+def evaluate_arm(paths: list[Path], names: list[str], preset: StudyPreset, seed: int, n_episodes: int,
+                 reference: Path, expert: bool, out: Path) -> dict[str, Any]:  # fmt: skip
+    """Robustness of one arm's models (or the expert) on one episode-seed set, cached in `out`."""
+    if out.is_file():
+        return json.loads(out.read_text())
+    torch.set_num_threads(1)
+    result = evaluate_robustness(
+        paths, FetchPushEnvConfig(render_mode=None), list(preset.noise_scales), policy_names=names or None,
+        n_episodes=n_episodes, seed=seed, batch_size=10, device="cpu", progress=False,
+        reference_stats=reference, include_expert=expert,
+    )  # fmt: skip
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".tmp")
+    tmp.write_text(json.dumps(result))
+    tmp.rename(out)
+    return result
+
+
+def _pool(preset: StudyPreset) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(max_workers=preset.workers, mp_context=mp.get_context("spawn"))
+
+
+def train_all(models: list[Model], preset: StudyPreset, data: dict[str, tuple[Path, int]], work: Path, desc: str):
+    with _pool(preset) as pool:
+        futures = [pool.submit(train_model, m, preset, *data[m.data], work / "train" / m.name) for m in models]
+        for f in tqdm(as_completed(futures), total=len(futures), desc=desc):
+            f.result()
+
+
+def evaluate_all(arms: list[Arm], preset: StudyPreset, work: Path, seed: int, n_episodes: int, reference: Path,
+                 expert: bool, seeds: tuple[int, ...], desc: str) -> dict[str, dict[str, Any]]:  # fmt: skip
+    """Per arm label: {training seed: robustness result of that model}; plus 'expert' when asked."""
+    jobs = []
+    for arm in arms:
+        for s in seeds:
+            model = Model(arm.model.head, arm.model.data, arm.model.settings, arm.model.fraction, s)
+            ckpt = variant(work / "train" / model.name / "pretrained_model", arm.execution,
+                           work / "variants" / f"{arm.label}_s{s}" / "pretrained_model")  # fmt: skip
+            jobs.append((arm.label, s, [ckpt], [f"{arm.label}_s{s}"], False))
+    if expert:
+        jobs.append(("expert", 0, [], [], True))
+    results: dict[str, dict[str, Any]] = {}
+    with _pool(preset) as pool:
+        futures = {
+            pool.submit(evaluate_arm, paths, names, preset, seed, n_episodes, reference, exp,
+                        work / f"eval_{seed}" / f"{label}_s{s}.json"): (label, s)
+            for label, s, paths, names, exp in jobs
+        }  # fmt: skip
+        for f in tqdm(as_completed(futures), total=len(futures), desc=desc):
+            label, s = futures[f]
+            results.setdefault(label, {})[s] = f.result()
+    return results
+
+
+def outcomes(results: dict[int, dict[str, Any]]) -> dict[str, Any]:
+    """One arm's per-episode outcomes (T, S, E) and per-episode skill switches, ordered by training seed."""
+    per_seed = [results[s] for s in sorted(results)]
+    policies = [next(iter(r["policies"].values())) for r in per_seed]
+    return {
+        "training_seeds": sorted(results),
+        "episode_success": [p["episode_success"] for p in policies],
+        "skill_switches": [p.get("episode_skill_switches") for p in policies],
+        "episode_seeds": per_seed[0]["episode_seeds"],
+        "noise": {"reference_stats": per_seed[0]["noise_reference"], "noise_keys": policies[0]["noise_keys"]},
+    }  # fmt: skip
+
+
+def tuning_choice(tuned: dict[str, dict[str, Any]], candidates: dict[str, list[Arm]], scales) -> dict[str, Any]:
+    """Per head: the configuration with the highest AUC on the tuning seeds (ties: the first listed)."""
+    chosen = {}
+    for head, arms in candidates.items():
+        scores = []
+        for arm in arms:
+            success = tuned[arm.label]["episode_success"]  # (1, S, E)
+            rate = [sum(e) / len(e) for e in success[0]]
+            scores.append(float(auc_of_curves(scales, rate)))
+        best = max(range(len(arms)), key=lambda i: (scores[i], -i))
+        chosen[head] = {
+            "settings": [list(kv) for kv in arms[best].model.settings],
+            "label": arms[best].label,
+            "scores": dict(zip([a.label for a in arms], scores, strict=True)),
+        }
+    return chosen  # fmt: skip
+
+
+def main_arms(preset: StudyPreset, chosen: dict[str, Settings]) -> dict[str, list[tuple[Arm, Arm | None]]]:
+    """Per hypothesis, the (arm, reference arm) pairs it compares; None = the scripted expert."""
+    arm = {(h, d): Arm(Model(h, d, chosen[h])) for h in chosen for d in ("clean", "dart")}
+    lfb = arm[("latentfb", "dart")]
+    weights = [canonical("latentfb", {**dict(chosen["latentfb"]), **w}) for w in (PAPER_ELBO, HEAD_BASE["latentfb"])]
+    elbo = [Arm(Model("latentfb", "dart", s)) for s in dict.fromkeys(weights) if s != chosen["latentfb"]]
+    persist = (("skill_persistence", preset.persistence),)
+    heads = [h for h in ("mdn", "mdn_fb", "bc") if h in chosen]
+    pairs = {
+        "coverage": [(arm[(h, "dart")], arm[(h, "clean")]) for h in chosen],
+        "heads_dart": [(lfb, arm[(h, "dart")]) for h in heads] + [(lfb, None)],
+        "heads_clean": [(arm[("latentfb", "clean")], arm[(h, "clean")]) for h in heads],
+        "elbo": [(a, lfb) for a in elbo],
+        "execution": [(Arm(lfb.model, (("sample_latent", True),)), lfb)]
+        + [(Arm(arm[(h, "dart")].model, persist), arm[(h, "dart")]) for h in ("latentfb", "mdn_fb", "mdn")],
+        "fractions": [(Arm(Model("latentfb", "dart", chosen["latentfb"], f)),
+                       Arm(Model("mdn", "dart", chosen["mdn"], f))) for f in preset.fractions],
+    }  # fmt: skip
+    return pairs
+
+
+def run_study(preset_name: str, output_dir: Path, work: Path, command: str, preset: StudyPreset | None = None):
+    """Everything but the report; writes and returns study.json."""
+    preset = preset or PRESETS[preset_name]
+    start = time.time()
+    data = {
+        name: (root, collect_data(root, preset.n_demos, noise))
+        for name, root, noise in (("clean", work / "data" / "clean", 0.0),
+                                  ("dart", work / "data" / f"dart{preset.dart_noise}", preset.dart_noise))
+    }  # fmt: skip
+    reference = data["clean"][0]  # one noise definition for every arm: the clean demos' std
+    candidates = {h: [Arm(Model(h, "dart", canonical(h, s))) for s in configs] for h, configs in preset.tuning.items()}
+    tune_arms = [a for arms in candidates.values() for a in arms]
+    train_all([a.model for a in tune_arms], preset, data, work, "tuning: training")
+    tuned_raw = evaluate_all(tune_arms, preset, work, TUNING_SEED, preset.tune_episodes, reference, False, (0,),
+                             "tuning: robustness")  # fmt: skip
+    tuned = {label: outcomes(r) for label, r in tuned_raw.items()}
+    chosen = tuning_choice(tuned, candidates, preset.noise_scales)
+    settings = {h: tuple(tuple(kv) for kv in c["settings"]) for h, c in chosen.items()}
+    hypotheses = main_arms(preset, settings)
+    arms = list({a.label: a for pairs in hypotheses.values() for pair in pairs for a in pair if a}.values())
+    models = [Model(a.model.head, a.model.data, a.model.settings, a.model.fraction, s)
+              for a in {a.model.label: a for a in arms}.values() for s in preset.seeds]  # fmt: skip
+    train_all(models, preset, data, work, "main: training")
+    main_raw = evaluate_all(arms, preset, work, STUDY_EVAL_SEED, preset.eval_episodes, reference, True,
+                            preset.seeds, "main: robustness")  # fmt: skip
+    result = {
+        "preset": preset_name, "preset_config": asdict(preset), "command": command, "commit": _commit(),
+        "machine": machine_info(), "wall_seconds": time.time() - start,
+        "noise_scales": list(preset.noise_scales), "n_train_episodes": {k: v[1] for k, v in data.items()},
+        "tuning_seed": TUNING_SEED, "eval_seed": STUDY_EVAL_SEED, "tuning": tuned, "chosen": chosen,
+        "hypotheses": {h: [[a.label, r.label if r else "expert"] for a, r in pairs] for h, pairs in hypotheses.items()},
+        "arms": {label: outcomes(r) for label, r in main_raw.items()},
+        "training": {m.name: training_summary(work / "train" / m.name) for m in
+                     [*[a.model for a in tune_arms], *models]},
+    }  # fmt: skip
+    output_dir.mkdir(parents=True, exist_ok=True)
+    (output_dir / "study.json").write_text(json.dumps(result, indent=1))
+    return result
+
+
+def training_summary(run_dir: Path) -> dict[str, Any]:
+    """Learning curve and plateau of one model, from its training_log.json."""
+    log = json.loads((run_dir / "training_log.json").read_text())
+    curve = [{k: row[k] for k in ("step", "loss", "val_loss", "val_action_mse")} for row in log["log"]]
+    return {**{k: log["settings"][k] for k in ("steps", "plateau_step", "kept_step", "episodes")}, "curve": curve}
