@@ -47,4 +47,8 @@ def test_tiny_benchmark_writes_results_tables_and_plots(tmp_path):
         assert len(run["success"]) == 2 and 0 <= run["auc"] <= 1
     md = write_results(result, out).read_text()
     assert "(b) by training-set fraction" in md and "(c) ablation" in md and "## Targets" in md
+    # The scripted expert is a reference row under the same noise, which is one std for every model.
+    assert saved["expert"]["success"][0] == 1.0 and "scripted expert" in md
+    assert saved["noise_reference"]["source"].endswith("fetch_push_4")
+    assert "ΔAUC vs MDN" in md and "[95% CI]" in md  # paired intervals from the per-episode outcomes
     assert (out / "robustness.png").is_file() and (out / "ablation.png").is_file()

@@ -136,21 +136,27 @@ def train_all(runs: list[Run], preset: Preset, data_root: Path, n_episodes: int,
     return ckpts
 
 
-def _evaluate(paths: list[Path], names: list[str], preset: Preset, command: str) -> dict[str, Any]:
+def _evaluate(
+    paths: list[Path], names: list[str], preset: Preset, command: str, reference: Path, expert: bool
+) -> dict[str, Any]:
     torch.set_num_threads(1)
     return evaluate_robustness(
         paths, FetchPushEnvConfig(render_mode=None), list(preset.noise_scales), policy_names=names,
         n_episodes=preset.n_eval_episodes, seed=EVAL_SEED, batch_size=10, device="cpu", command=command,
-        progress=False,
+        progress=False, reference_stats=reference, include_expert=expert,
     )  # fmt: skip
 
 
-def evaluate_all(runs: list[Run], ckpts: dict[str, Path], preset: Preset, command: str) -> dict[str, Any]:
-    """Split the models over the workers; every worker uses the same episode seeds and scales."""
+def evaluate_all(
+    runs: list[Run], ckpts: dict[str, Path], preset: Preset, command: str, reference: Path
+) -> dict[str, Any]:
+    """Split the models over the workers; every worker uses the same episode seeds, scales and noise std (the
+    full dataset's), and the first adds the scripted expert's row."""
     names = [r.name for r in runs]
     shards = [names[i :: preset.workers] for i in range(preset.workers) if names[i :: preset.workers]]
     with ProcessPoolExecutor(max_workers=len(shards), mp_context=mp.get_context("spawn")) as pool:
-        futures = [pool.submit(_evaluate, [ckpts[n] for n in shard], shard, preset, command) for shard in shards]
+        futures = [pool.submit(_evaluate, [ckpts[n] for n in shard], shard, preset, command, reference, i == 0)
+                   for i, shard in enumerate(shards)]  # fmt: skip
         results = [f.result() for f in tqdm(futures, desc="robustness sweeps")]
     merged = results[0]
     for other in results[1:]:
@@ -192,7 +198,7 @@ def run_benchmark(
     unique = sorted({r for runs in experiments.values() for r in runs}, key=lambda r: r.name)
     ckpts = train_all(unique, preset, data_root, n_episodes, work_dir)
     train_seconds = time.time() - start
-    robustness = evaluate_all(unique, ckpts, preset, command)
+    robustness = evaluate_all(unique, ckpts, preset, command, data_root)
     per_run = robustness["policies"]
     label = {"skills": lambda r: (r.head, r.n_skills), "fractions": lambda r: (r.head, r.fraction),
              "ablation": lambda r: r.head, "demo": lambda r: r.head}  # fmt: skip
@@ -202,13 +208,16 @@ def run_benchmark(
         "machine": machine_info(), "commit": _commit(), "n_train_episodes": n_episodes,
         "train_seconds": train_seconds, "wall_seconds": time.time() - start,
         "noise_scales": list(preset.noise_scales), "episode_seeds": robustness["episode_seeds"],
-        "runs": {r.name: {**asdict(r), **{k: per_run[r.name][k] for k in ("success", "ci_low", "ci_high", "auc")}}
-                 for r in unique},
+        "runs": {r.name: {**asdict(r), **{k: per_run[r.name][k] for k in RUN_KEYS}} for r in unique},
+        "expert": {k: per_run["expert"][k] for k in RUN_KEYS}, "noise_reference": robustness["noise_reference"],
         "tables": {exp: {_key(k): v for k, v in t.items()} for exp, t in tables.items()},
     }  # fmt: skip
     output_dir.mkdir(parents=True, exist_ok=True)
     (output_dir / "results.json").write_text(json.dumps(result, indent=2))
     return result
+
+
+RUN_KEYS = ("success", "ci_low", "ci_high", "auc", "episode_success")
 
 
 def _key(group: Any) -> str:

@@ -4,6 +4,9 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib
+import numpy as np
+
+from lerobot_latentfb.evaluation.paired import compare
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -49,6 +52,36 @@ def targets(result: dict[str, Any]) -> list[str]:
     return lines
 
 
+def paired_lines(result: dict[str, Any], heads: dict[str, str], reference: str) -> list[str]:
+    """Success at σ=0 and AUC with 95% paired-bootstrap intervals per model (over episodes and training seeds),
+    and each model's paired AUC difference to `reference` with its interval and verdict."""
+    runs = result["runs"]
+    if not all("episode_success" in r for r in runs.values()):
+        return []  # results.json written before per-episode outcomes were kept
+    arms = {label: np.asarray([r["episode_success"] for name, r in runs.items() if name.startswith(prefix)], float)
+            for label, prefix in heads.items()}  # fmt: skip
+    if result.get("expert"):
+        arms["scripted expert"] = np.asarray([result["expert"]["episode_success"]], float)
+    c = compare(arms, result["noise_scales"], reference=reference)
+    lines = ["| model | training seeds | success σ=0 [95% CI] | AUC [95% CI] | ΔAUC vs " + reference + " | verdict |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for label, arm in c["arms"].items():
+        s0, auc = arm["rows"][0], arm["auc"]
+        d = c["comparisons"].get(label)
+        diff = (
+            f"{100 * d['auc']['difference']:+.1f} [{100 * d['auc']['low']:+.1f}, {100 * d['auc']['high']:+.1f}]"
+            if d
+            else ""
+        )
+        lines.append(
+            f"| {label} | {arm['n_training_seeds']} | {100 * s0['mean']:.1f} [{100 * s0['low']:.1f}, "
+            f"{100 * s0['high']:.1f}] | {100 * auc['mean']:.1f} [{100 * auc['low']:.1f}, {100 * auc['high']:.1f}] | "
+            + (f"{diff} | {d['auc']['verdict']} |" if d else "— | reference |")
+        )  # fmt: skip
+    return [*lines, "", "Intervals: paired bootstrap over the shared episode seeds (and training seeds), "
+            "`evaluation/paired.py`; with one training seed they ignore training-seed variance.", ""]  # fmt: skip
+
+
 def plot_curves(result: dict[str, Any], rows: dict[str, str], path: Path, title: str) -> None:
     """Mean success vs noise scale (mean over training seeds) with the pooled Wilson band of seed 0."""
     scales = result["noise_scales"]
@@ -61,6 +94,8 @@ def plot_curves(result: dict[str, Any], rows: dict[str, str], path: Path, title:
         (line,) = ax.plot(scales, [100 * m for m in mean], marker="o", label=label)
         ax.fill_between(scales, [100 * v for v in runs[0]["ci_low"]], [100 * v for v in runs[0]["ci_high"]],
                         color=line.get_color(), alpha=0.15)  # fmt: skip
+    if result.get("expert"):
+        ax.plot(scales, [100 * v for v in result["expert"]["success"]], "k--", marker="o", label="scripted expert")
     ax.set(xlabel="observation noise scale σ (× training-data std)", ylabel="success rate (%)", title=title)
     ax.set_ylim(0, 100)
     ax.grid(alpha=0.3)
@@ -93,12 +128,17 @@ def write_results(result: dict[str, Any], output_dir: Path) -> Path:
     ]
     if "report_command" in result:
         lines.append(f"- this report was re-rendered from results.json by `{result['report_command']}`")
+    if "noise_reference" in result:
+        lines.append(f"- noise std: σ × the per-dimension std of `{result['noise_reference']['source']}` for every "
+                     f"model; unperturbed dims {result['noise_reference']['unperturbed_dims']}")  # fmt: skip
+    if result.get("expert"):
+        e = result["expert"]
+        lines.append(f"- scripted expert under the same noise (reference row, not a ceiling): success "
+                     f"{' / '.join(f'{100 * v:.0f}' for v in e['success'])} %, AUC {100 * e['auc']:.1f}")  # fmt: skip
     lines.append("")
     if "demo" in t:
-        lines += ["## LatentFB(20) vs MDN(10)", "", "| model | success σ=0 | AUC |", "|---|---|---|"]
-        for head, label in (("latentfb", "LatentFB(20)"), ("mdn", "MDN(10)")):
-            lines.append(f"| {label} | {pct(t['demo'][head]['success0'])} | {pct(t['demo'][head]['auc'])} |")
-        lines.append("")
+        lines += ["## LatentFB(20) vs MDN(10)", ""]
+        lines += paired_lines(result, {"LatentFB(20)": "latentfb_C20", "MDN(10)": "mdn_C10"}, "MDN(10)")
         plot_curves(result, {"LatentFB(20)": "latentfb_C20", "MDN(10)": "mdn_C10"}, output_dir / "robustness.png",
                     "FetchPush: success vs observation noise")  # fmt: skip
     if "skills" in t:
@@ -123,6 +163,7 @@ def write_results(result: dict[str, Any], output_dir: Path) -> Path:
             row = t["ablation"][head]
             lines.append(f"| {NAMES[head]} | {pct(row['success0'])} | {pct(row['auc'])} |")
         lines.append("")
+        lines += paired_lines(result, {NAMES[h]: f"{h}_C20_f100" for h in ("mdn", "mdn_fb", "latentfb")}, "MDN")
         plot_curves(result, {NAMES[h]: f"{h}_C20_f100" for h in ("mdn", "mdn_fb", "latentfb")},
                     output_dir / "ablation.png", "FetchPush ablation (20 skills)")  # fmt: skip
     lines += ["## Targets (from the issue; computed, not typed)", "", *targets(result), ""]

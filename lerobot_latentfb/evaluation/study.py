@@ -39,6 +39,11 @@ STUDY_EVAL_SEED = 300_000  # evaluation episodes: reported, never used for a dec
 Settings = tuple[tuple[str, Any], ...]  # LatentFBConfig overrides, hashable
 
 
+def _text(value: Any) -> str:
+    """A setting's value as a folder-name-safe string: (512, 512) → 512x512."""
+    return "x".join(map(str, value)) if isinstance(value, tuple | list) else str(value)
+
+
 @dataclass(frozen=True)
 class Model:
     """One trained model: head, data ('clean' | 'dart'), config overrides, data fraction, training seed."""
@@ -52,7 +57,7 @@ class Model:
     @property
     def label(self) -> str:
         """The arm this model belongs to (every field but the seed)."""
-        extra = "".join(f"_{k}={v}" for k, v in self.settings)
+        extra = "".join(f"_{k}={_text(v)}" for k, v in self.settings)
         frac = "" if self.fraction == 1.0 else f"_f{int(100 * self.fraction)}"
         return f"{self.head}_{self.data}{frac}{extra}"
 
@@ -70,7 +75,7 @@ class Arm:
 
     @property
     def label(self) -> str:
-        return self.model.label + "".join(f"+{k}={v}" for k, v in self.execution)
+        return self.model.label + "".join(f"+{k}={_text(v)}" for k, v in self.execution)
 
 
 @dataclass
@@ -296,11 +301,17 @@ def run_study(preset_name: str, output_dir: Path, work: Path, command: str, pres
     settings = {h: tuple(tuple(kv) for kv in c["settings"]) for h, c in chosen.items()}
     hypotheses = main_arms(preset, settings)
     arms = list({a.label: a for pairs in hypotheses.values() for pair in pairs for a in pair if a}.values())
-    models = [Model(a.model.head, a.model.data, a.model.settings, a.model.fraction, s)
-              for a in {a.model.label: a for a in arms}.values() for s in preset.seeds]  # fmt: skip
-    train_all(models, preset, data, work, "main: training")
-    main_raw = evaluate_all(arms, preset, work, STUDY_EVAL_SEED, preset.eval_episodes, reference, True,
-                            preset.seeds, "main: robustness")  # fmt: skip
+    # Seed by seed, training then evaluation: a study cut short still has complete seeds to report.
+    models, main_raw = [], {}
+    for seed in preset.seeds:
+        batch = [Model(a.model.head, a.model.data, a.model.settings, a.model.fraction, seed)
+                 for a in {a.model.label: a for a in arms}.values()]  # fmt: skip
+        train_all(batch, preset, data, work, f"main: training seed {seed}")
+        models += batch
+        evaluated = evaluate_all(arms, preset, work, STUDY_EVAL_SEED, preset.eval_episodes, reference,
+                                 seed == preset.seeds[0], (seed,), f"main: robustness seed {seed}")  # fmt: skip
+        for label, per_seed in evaluated.items():
+            main_raw.setdefault(label, {}).update(per_seed)
     result = {
         "preset": preset_name, "preset_config": asdict(preset), "command": command, "commit": _commit(),
         "machine": machine_info(), "wall_seconds": time.time() - start,
