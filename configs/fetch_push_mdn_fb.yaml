@@ -6,7 +6,7 @@ policy:
   n_skills: 20
   latent_dim: 16
   hidden_dims: [256, 256]
-  n_latent_samples: 10
+  n_latent_samples: 1  # the shipped default (a step 1.85× mdn_fb's, not 7×; benchmarks/latency.md)
   optimizer_lr: 1.0e-4
   device: cpu
   push_to_hub: false

@@ -69,9 +69,7 @@ def kl_categorical(log_q: Tensor, log_p: Tensor) -> Tensor:
     return (log_q.exp() * (log_q - log_p)).sum(-1)
 
 
-def elbo_terms(
-    obs_log_lik: Tensor, action_log_lik: Tensor, skill_log_prior: Tensor, kl_z: Tensor
-) -> dict[str, Tensor]:
+def elbo_terms(obs_log_lik: Tensor, action_log_lik: Tensor, skill_log_prior: Tensor, kl_z: Tensor) -> dict[str, Tensor]:
     """The four terms of the ELBO, eq. 14, per datapoint, with exact sums over δ.
 
     obs_log_lik log p(o|z) (N, B), action_log_lik log p(u|δ=c,z) (N, B, C) and skill_log_prior

@@ -119,9 +119,7 @@ class SkillHead(nn.Module):
             return -log_lik, {"action_log_lik": log_lik}
 
         z = mean + std * torch.randn((self.n_samples, *mean.shape), device=mean.device)  # (N, B, S)
-        obs_ll = eq.diag_gaussian_log_prob(
-            obs, self.decoder(z), eq.positive_std(self.decoder_raw_std, self.floor)
-        )
+        obs_ll = eq.diag_gaussian_log_prob(obs, self.decoder(z), eq.positive_std(self.decoder_raw_std, self.floor))
         log_prior, means, stds = self.components(z)
         comp_ll = eq.diag_gaussian_log_prob(action.unsqueeze(-2), means, stds)  # (N, B, C)
         prior_std = eq.positive_std(self.prior_raw_std, self.floor)

@@ -91,9 +91,7 @@ def execution_noise_rng(seed: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([DART_SALT, seed]))
 
 
-def rollout(
-    env: gym.Env, expert: Expert, seed: int, key_map: dict[str, str], execution_noise: float = 0.0
-) -> Episode:
+def rollout(env: gym.Env, expert: Expert, seed: int, key_map: dict[str, str], execution_noise: float = 0.0) -> Episode:
     """Run one episode from `env.reset(seed=seed)`; success is the final step's `info['is_success']`.
 
     DART (Laskey et al. 2017): with `execution_noise` > 0 the env executes the expert's action plus

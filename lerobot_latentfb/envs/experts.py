@@ -62,9 +62,7 @@ class FetchPushExpert:
             return self._push(grip, block, u, dist, lateral)
         return self._approach(grip, block, u)
 
-    def _push(
-        self, grip: np.ndarray, block: np.ndarray, u: np.ndarray, dist: float, lateral: np.ndarray
-    ) -> np.ndarray:
+    def _push(self, grip: np.ndarray, block: np.ndarray, u: np.ndarray, dist: float, lateral: np.ndarray) -> np.ndarray:
         speed = min(self.push_gain * dist, self.max_push)
         xy = u * speed - lateral / ACTION_SCALE
         z = (block[2] - grip[2]) / ACTION_SCALE

@@ -43,9 +43,7 @@ GRIPPER_CLOSED = -1.0
 def check_task(task: str | None) -> str:
     """Return `task` if it is a FetchPush id this module supports, else raise LatentFBError."""
     if task not in KNOWN_TASKS:
-        raise LatentFBError(
-            "env.task", f"one of {list(KNOWN_TASKS)}", repr(task), f"pass --env.task={KNOWN_TASKS[0]}"
-        )
+        raise LatentFBError("env.task", f"one of {list(KNOWN_TASKS)}", repr(task), f"pass --env.task={KNOWN_TASKS[0]}")
     return task
 
 
@@ -118,9 +116,7 @@ def make_fetch_push_env(
 
     if tuple(int(p) for p in mujoco.__version__.split(".")[:2]) >= (3, 12):
         # gymnasium-robotics 1.4.2 compares joint types with MuJoCo enums that changed in 3.12.
-        raise LatentFBError(
-            "mujoco", "a version below 3.12", mujoco.__version__, "pip install 'mujoco>=3.2,<3.12'"
-        )
+        raise LatentFBError("mujoco", "a version below 3.12", mujoco.__version__, "pip install 'mujoco>=3.2,<3.12'")
     gym.register_envs(gymnasium_robotics)
     if render_mode is not None and not os.environ.get("DISPLAY"):
         # Headless: MuJoCo's default GLFW backend cannot render (lerobot-eval renders videos by default).

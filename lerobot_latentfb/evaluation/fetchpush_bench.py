@@ -9,6 +9,7 @@ aggregate mean ± std over training seeds → RESULTS.md + PNGs.
 import json
 import multiprocessing as mp
 import shlex
+import shutil
 import subprocess
 import sys
 import time
@@ -17,6 +18,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import datasets
 import numpy as np
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -59,6 +61,7 @@ class Preset:
     experiments: tuple[str, ...] = ("skills", "fractions", "ablation")
     workers: int = 2  # parallel training / evaluation processes (one torch thread each)
     latentfb_overrides: dict[str, Any] = field(default_factory=dict)  # extra LatentFBConfig fields, latentfb only
+    execution_noise: float = 0.0  # DART demos: execution-noise std while collecting (0 = clean expert demos)
 
 
 PAPER_SCALES = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)
@@ -98,12 +101,17 @@ def plan(preset: Preset) -> dict[str, list[Run]]:
     return runs
 
 
-def collect(root: Path, n_demos: int) -> int:
-    """Expert demos into `root` (kept if it already exists); returns the number of episodes."""
+def collect(root: Path, n_demos: int, execution_noise: float = 0.0) -> int:
+    """Expert demos (seeds 0 … n_demos − 1; DART when `execution_noise` > 0) into `root`, kept if it exists;
+    returns the number of (successful) episodes. Written atomically: a half-written dataset never counts."""
     if not (root / "meta" / "info.json").is_file():
+        datasets.disable_progress_bars()  # HF datasets prints one "Map" bar per saved episode
         env_cfg = FetchPushEnvConfig()
-        episodes = [e for e in collect_episodes(env_cfg, n_demos, seed=0) if e.success]
-        write_dataset(episodes, env_cfg, "local/fetch_push", root)
+        episodes = collect_episodes(env_cfg, n_demos, seed=0, execution_noise=execution_noise)
+        tmp = root.with_name(root.name + ".tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
+        write_dataset([e for e in episodes if e.success], env_cfg, "local/fetch_push", tmp)
+        tmp.rename(root)
     return json.loads((root / "meta" / "info.json").read_text())["total_episodes"]
 
 
@@ -192,8 +200,9 @@ def run_benchmark(
     """Everything: collect, train, evaluate, aggregate; writes results.json into `output_dir`."""
     preset = preset or PRESETS[preset_name]
     start = time.time()
-    data_root = work_dir / "data" / f"fetch_push_{preset.n_demos}"
-    n_episodes = collect(data_root, preset.n_demos)
+    dart = f"_dart{preset.execution_noise}" if preset.execution_noise else ""
+    data_root = work_dir / "data" / f"fetch_push_{preset.n_demos}{dart}"
+    n_episodes = collect(data_root, preset.n_demos, preset.execution_noise)
     experiments = plan(preset)
     unique = sorted({r for runs in experiments.values() for r in runs}, key=lambda r: r.name)
     ckpts = train_all(unique, preset, data_root, n_episodes, work_dir)

@@ -27,9 +27,8 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from tqdm import tqdm
 
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
-from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
 from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
-from lerobot_latentfb.evaluation.fetchpush_bench import _commit
+from lerobot_latentfb.evaluation.fetchpush_bench import _commit, collect
 from lerobot_latentfb.evaluation.paired import auc_of_curves
 from lerobot_latentfb.evaluation.robustness import evaluate_robustness, machine_info
 from lerobot_latentfb.training import Plateau, train_in_memory
@@ -116,24 +115,11 @@ TUNING = {  # three configurations per head: the same tuning budget for every he
     "latentfb": ({}, LR3, PAPER_ELBO),
 }
 PRESETS = {
-    "study": StudyPreset(1000, 0.3, 0.1, 256, Plateau(), (0.0, 0.1, 0.2, 0.3), TUNING, 50, 100, (0, 1, 2),
-                         fractions=(0.25,)),
+    # fractions=(0.25,) adds the 25%-data arms (6 more models): left out of the committed run for its time budget
+    "study": StudyPreset(1000, 0.3, 0.1, 256, Plateau(), (0.0, 0.1, 0.2, 0.3), TUNING, 50, 100, (0, 1, 2)),
     "study_tiny": StudyPreset(8, 0.3, 0.25, 32, Plateau(eval_every=10, patience=1, min_steps=10, max_steps=30),
                               (0.0, 0.3), {h: ({}, LR3) for h in TUNING}, 2, 2, (0, 1)),
 }  # fmt: skip
-
-
-def collect_data(root: Path, n_demos: int, execution_noise: float) -> int:
-    """Expert demos into `root` (kept if it exists); returns the number of (successful) episodes."""
-    if not (root / "meta" / "info.json").is_file():
-        datasets.disable_progress_bars()  # HF datasets prints one "Map" bar per saved episode
-        env_cfg = FetchPushEnvConfig()
-        episodes = collect_episodes(env_cfg, n_demos, seed=0, execution_noise=execution_noise)
-        tmp = root.with_name(root.name + ".tmp")
-        shutil.rmtree(tmp, ignore_errors=True)
-        write_dataset([e for e in episodes if e.success], env_cfg, "local/fetch_push", tmp)
-        tmp.rename(root)  # atomic: a half-written dataset is never taken for a finished one
-    return json.loads((root / "meta" / "info.json").read_text())["total_episodes"]
 
 
 def config_for(model: Model) -> LatentFBConfig:
@@ -286,7 +272,7 @@ def run_study(preset_name: str, output_dir: Path, work: Path, command: str, pres
     preset = preset or PRESETS[preset_name]
     start = time.time()
     data = {
-        name: (root, collect_data(root, preset.n_demos, noise))
+        name: (root, collect(root, preset.n_demos, noise))
         for name, root, noise in (("clean", work / "data" / "clean", 0.0),
                                   ("dart", work / "data" / f"dart{preset.dart_noise}", preset.dart_noise))
     }  # fmt: skip

@@ -42,27 +42,16 @@ def main(argv: list[str] | None = None) -> None:
         raise LatentFBError("preset", f"one of {known}", repr(cfg.preset), "pass --preset=quick")
     default = Path("outputs/demo") if cfg.preset == "demo" else Path("benchmarks/fetchpush") / cfg.preset
     output_dir = cfg.output_dir or default
-    if cfg.preset in STUDY_PRESETS:
-        study(cfg, output_dir)
-        return
+    study = cfg.preset in STUDY_PRESETS
+    # (results file, pipeline, report writer): the study presets write study.json and STUDY.md
+    saved, pipeline, writer = ("study.json", run_study, write_study) if study else \
+        ("results.json", run_benchmark, write_results)  # fmt: skip
     if cfg.report_only:
-        result = json.loads((output_dir / "results.json").read_text())
+        result = json.loads((output_dir / saved).read_text())
         result["report_command"] = shell_command()
     else:
-        result = run_benchmark(cfg.preset, output_dir, cfg.work_dir / cfg.preset, shell_command())
-    path = write_results(result, output_dir)
-    print(path.read_text())
-    print(f"report: {path}\nplots: {sorted(str(p) for p in output_dir.glob('*.png'))}")
-
-
-def study(cfg: BenchConfig, output_dir: Path) -> None:
-    """The study presets write study.json, STUDY.md, study_report.json and PNGs."""
-    if cfg.report_only:
-        result = json.loads((output_dir / "study.json").read_text())
-        result["report_command"] = shell_command()
-    else:
-        result = run_study(cfg.preset, output_dir, cfg.work_dir / cfg.preset, shell_command())
-    path = write_study(result, output_dir)
+        result = pipeline(cfg.preset, output_dir, cfg.work_dir / cfg.preset, shell_command())
+    path = writer(result, output_dir)
     print(path.read_text())
     print(f"report: {path}\nplots: {sorted(str(p) for p in output_dir.glob('*.png'))}")
 
