@@ -116,8 +116,8 @@ TUNING = {  # three configurations per head: the same tuning budget for every he
     "latentfb": ({}, LR3, PAPER_ELBO),
 }
 PRESETS = {
-    "study": StudyPreset(1000, 0.3, 0.1, 256, Plateau(), (0.0, 0.1, 0.2, 0.3), TUNING, 50, 100, (0, 1, 2),
-                         fractions=(0.25,)),
+    # fractions=(0.25,) adds the 25%-data arms (6 more models): left out of the committed run for its time budget
+    "study": StudyPreset(1000, 0.3, 0.1, 256, Plateau(), (0.0, 0.1, 0.2, 0.3), TUNING, 50, 100, (0, 1, 2)),
     "study_tiny": StudyPreset(8, 0.3, 0.25, 32, Plateau(eval_every=10, patience=1, min_steps=10, max_steps=30),
                               (0.0, 0.3), {h: ({}, LR3) for h in TUNING}, 2, 2, (0, 1)),
 }  # fmt: skip
