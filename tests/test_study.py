@@ -30,9 +30,16 @@ def test_every_head_gets_the_same_tuning_budget_and_the_hypotheses_pair_matched_
     assert [(a.label, r.label) for a, r in pairs["coverage"]][0] == ("bc_dart", "bc_clean")
     assert pairs["heads_dart"][-1][1] is None  # the scripted expert's row
     assert [a.label for a, _ in pairs["elbo"]] == ["latentfb_dart_kl_z_weight=1.0_recon_weight=1.0"]
+    assert pairs["elbo"][0][0].first_seed_only and not pairs["coverage"][0][0].first_seed_only
     labels = [a.label for a, _ in pairs["execution"]]
     assert labels == ["latentfb_dart+sample_latent=True", "latentfb_dart+skill_persistence=1.0",
-                      "mdn_fb_dart+skill_persistence=1.0", "mdn_dart+skill_persistence=1.0"]  # fmt: skip
+                      "mdn_fb_dart+sample_action=True", "mdn_fb_dart+skill_persistence=1.0",
+                      "mdn_dart+sample_action=True", "mdn_dart+skill_persistence=1.0"]  # fmt: skip
+    # Every mixture head gets the same number of execution variants; the head comparison uses the tuned ones.
+    assert len({len(v) for v in study.execution_variants(preset).values()}) == 1
+    tuned = study.main_arms(preset, chosen, {"latentfb": (("sample_latent", True),)})
+    assert tuned["heads_dart"][0][0].label == "latentfb_dart+sample_latent=True"
+    assert tuned["heads_dart"][0][1].label == "mdn_dart" and tuned["coverage"][-1][0].label == "latentfb_dart"
     assert study.STUDY_EVAL_SEED != study.TUNING_SEED
 
 
@@ -45,11 +52,13 @@ def test_tiny_study_writes_its_report_and_resumes(tmp_path, capsys):
     preset = study.PRESETS["study_tiny"]
     # Tuning chose one configuration per head, on the tuning seeds; the main arms ran on the eval seeds.
     assert set(result["chosen"]) == {"bc", "mdn", "mdn_fb", "latentfb"}
+    assert set(result["chosen_execution"]) == {"mdn", "mdn_fb", "latentfb"}  # tuned on the tuning seeds too
     tuned = next(iter(result["tuning"].values()))
     assert tuned["episode_seeds"][0] == study.TUNING_SEED
+    elbo = [arm for arm, _ in result["hypotheses"]["elbo"]]  # evaluated with the first training seed only
     for label, arm in result["arms"].items():
         assert arm["episode_seeds"][0] == study.STUDY_EVAL_SEED
-        seeds = 1 if label == "expert" else len(preset.seeds)
+        seeds = 1 if label == "expert" or label in elbo else len(preset.seeds)
         assert len(arm["episode_success"]) == seeds  # (T, S, E)
         assert all(len(s) == len(preset.noise_scales) for s in arm["episode_success"])
         assert arm["noise"]["reference_stats"]["source"].endswith("clean")  # one noise definition

@@ -71,6 +71,7 @@ class Arm:
 
     model: Model  # its seed is ignored: every training seed of the preset is evaluated
     execution: Settings = ()
+    first_seed_only: bool = False  # trained and evaluated with the first training seed only (time budget)
 
     @property
     def label(self) -> str:
@@ -91,6 +92,7 @@ class StudyPreset:
     seeds: tuple[int, ...]  # training seeds of every main arm
     fractions: tuple[float, ...] = ()  # extra data fractions (DART) for latentfb and mdn
     persistence: float = 1.0  # the hysteresis margin tested in (d), nats
+    clean_seeds: int | None = None  # the clean-demo arms use only this many of `seeds` (None: all)
     workers: int = 2
 
 
@@ -115,8 +117,10 @@ TUNING = {  # three configurations per head: the same tuning budget for every he
     "latentfb": ({}, LR3, PAPER_ELBO),
 }
 PRESETS = {
-    # fractions=(0.25,) adds the 25%-data arms (6 more models): left out of the committed run for its time budget
-    "study": StudyPreset(1000, 0.3, 0.1, 256, Plateau(), (0.0, 0.1, 0.2, 0.3), TUNING, 50, 100, (0, 1, 2)),
+    # Time budget of the committed run (2 cores, one session): the clean-demo arms use 2 training seeds, and
+    # fractions=(0.25,), which adds the 25%-data arms (6 more models), is left out.
+    "study": StudyPreset(1000, 0.3, 0.1, 256, Plateau(), (0.0, 0.1, 0.2, 0.3), TUNING, 50, 100, (0, 1, 2),
+                         clean_seeds=2),
     "study_tiny": StudyPreset(8, 0.3, 0.25, 32, Plateau(eval_every=10, patience=1, min_steps=10, max_steps=30),
                               (0.0, 0.3), {h: ({}, LR3) for h in TUNING}, 2, 2, (0, 1)),
 }  # fmt: skip
@@ -240,27 +244,48 @@ def tuning_choice(tuned: dict[str, dict[str, Any]], candidates: dict[str, list[A
         best = max(range(len(arms)), key=lambda i: (scores[i], -i))
         chosen[head] = {
             "settings": [list(kv) for kv in arms[best].model.settings],
+            "execution": [list(kv) for kv in arms[best].execution],
             "label": arms[best].label,
             "scores": dict(zip([a.label for a in arms], scores, strict=True)),
         }
     return chosen  # fmt: skip
 
 
-def main_arms(preset: StudyPreset, chosen: dict[str, Settings]) -> dict[str, list[tuple[Arm, Arm | None]]]:
-    """Per hypothesis, the (arm, reference arm) pairs it compares; None = the scripted expert."""
+def execution_variants(preset: StudyPreset) -> dict[str, tuple[Settings, ...]]:
+    """Per mixture head, the same number of execution variants besides Algorithm 1's deterministic one:
+    sampling (z ~ q(z|o) for latentfb, whose z is stochastic — Algorithm 1 as printed samples it; u ~ N(mean_c,
+    σ_u) for the deterministic-z heads, LIBERO's GMM default) and skill persistence (hysteresis)."""
+    persist = (("skill_persistence", preset.persistence),)
+    sample_u = (("sample_action", True),)
+    return {
+        "latentfb": ((("sample_latent", True),), persist),
+        "mdn_fb": (sample_u, persist),
+        "mdn": (sample_u, persist),
+    }
+
+
+def main_arms(
+    preset: StudyPreset, chosen: dict[str, Settings], execution: dict[str, Settings] | None = None
+) -> dict[str, list[tuple[Arm, Arm | None]]]:
+    """Per hypothesis, the (arm, reference arm) pairs it compares; None = the scripted expert. `execution`: each
+    head's execution chosen on the tuning seeds, used where the heads are compared with each other."""
+    execution = execution or {}
     arm = {(h, d): Arm(Model(h, d, chosen[h])) for h in chosen for d in ("clean", "dart")}
+    tuned = {h: Arm(arm[(h, "dart")].model, execution.get(h, ())) for h in chosen}
     lfb = arm[("latentfb", "dart")]
     weights = [canonical("latentfb", {**dict(chosen["latentfb"]), **w}) for w in (PAPER_ELBO, HEAD_BASE["latentfb"])]
-    elbo = [Arm(Model("latentfb", "dart", s)) for s in dict.fromkeys(weights) if s != chosen["latentfb"]]
-    persist = (("skill_persistence", preset.persistence),)
+    # One training seed only (the tuning model): its tuning result was far apart, and 3 seeds of it would not
+    # fit the 2-core time budget next to the main arms. The report says so (n seeds = 1 in its table).
+    elbo = [Arm(Model("latentfb", "dart", s), first_seed_only=True) for s in dict.fromkeys(weights)
+            if s != chosen["latentfb"]]  # fmt: skip
     heads = [h for h in ("mdn", "mdn_fb", "bc") if h in chosen]
     pairs = {
         "coverage": [(arm[(h, "dart")], arm[(h, "clean")]) for h in chosen],
-        "heads_dart": [(lfb, arm[(h, "dart")]) for h in heads] + [(lfb, None)],
+        "heads_dart": [(tuned["latentfb"], tuned[h]) for h in heads] + [(tuned["latentfb"], None)],
         "heads_clean": [(arm[("latentfb", "clean")], arm[(h, "clean")]) for h in heads],
         "elbo": [(a, lfb) for a in elbo],
-        "execution": [(Arm(lfb.model, (("sample_latent", True),)), lfb)]
-        + [(Arm(arm[(h, "dart")].model, persist), arm[(h, "dart")]) for h in ("latentfb", "mdn_fb", "mdn")],
+        "execution": [(Arm(arm[(h, "dart")].model, ex), arm[(h, "dart")])
+                      for h, variants in execution_variants(preset).items() for ex in variants],
         "fractions": [(Arm(Model("latentfb", "dart", chosen["latentfb"], f)),
                        Arm(Model("mdn", "dart", chosen["mdn"], f))) for f in preset.fractions],
     }  # fmt: skip
@@ -285,16 +310,27 @@ def run_study(preset_name: str, output_dir: Path, work: Path, command: str, pres
     tuned = {label: outcomes(r) for label, r in tuned_raw.items()}
     chosen = tuning_choice(tuned, candidates, preset.noise_scales)
     settings = {h: tuple(tuple(kv) for kv in c["settings"]) for h, c in chosen.items()}
-    hypotheses = main_arms(preset, settings)
+    # Execution options are tuned too, on the same tuning seeds, with the same budget per mixture head.
+    base = {h: Arm(Model(h, "dart", settings[h])) for h in settings}
+    exec_candidates = {h: [base[h], *[Arm(base[h].model, ex) for ex in variants]]
+                       for h, variants in execution_variants(preset).items()}  # fmt: skip
+    exec_raw = evaluate_all([a for arms in exec_candidates.values() for a in arms[1:]], preset, work, TUNING_SEED,
+                            preset.tune_episodes, reference, False, (0,), "tuning: execution")  # fmt: skip
+    tuned.update({label: outcomes(r) for label, r in exec_raw.items()})
+    chosen_execution = tuning_choice(tuned, exec_candidates, preset.noise_scales)
+    execution = {h: tuple(tuple(kv) for kv in c["execution"]) for h, c in chosen_execution.items()}
+    hypotheses = main_arms(preset, settings, execution)
     arms = list({a.label: a for pairs in hypotheses.values() for pair in pairs for a in pair if a}.values())
     # Seed by seed, training then evaluation: a study cut short still has complete seeds to report.
     models, main_raw = [], {}
-    for seed in preset.seeds:
+    n_clean = len(preset.seeds) if preset.clean_seeds is None else preset.clean_seeds
+    for i, seed in enumerate(preset.seeds):
+        seed_arms = [a for a in arms if (i == 0 or not a.first_seed_only) and (i < n_clean or a.model.data != "clean")]
         batch = [Model(a.model.head, a.model.data, a.model.settings, a.model.fraction, seed)
-                 for a in {a.model.label: a for a in arms}.values()]  # fmt: skip
+                 for a in {a.model.label: a for a in seed_arms}.values()]  # fmt: skip
         train_all(batch, preset, data, work, f"main: training seed {seed}")
         models += batch
-        evaluated = evaluate_all(arms, preset, work, STUDY_EVAL_SEED, preset.eval_episodes, reference,
+        evaluated = evaluate_all(seed_arms, preset, work, STUDY_EVAL_SEED, preset.eval_episodes, reference,
                                  seed == preset.seeds[0], (seed,), f"main: robustness seed {seed}")  # fmt: skip
         for label, per_seed in evaluated.items():
             main_raw.setdefault(label, {}).update(per_seed)
@@ -303,6 +339,7 @@ def run_study(preset_name: str, output_dir: Path, work: Path, command: str, pres
         "machine": machine_info(), "wall_seconds": time.time() - start,
         "noise_scales": list(preset.noise_scales), "n_train_episodes": {k: v[1] for k, v in data.items()},
         "tuning_seed": TUNING_SEED, "eval_seed": STUDY_EVAL_SEED, "tuning": tuned, "chosen": chosen,
+        "chosen_execution": chosen_execution,
         "hypotheses": {h: [[a.label, r.label if r else "expert"] for a, r in pairs] for h, pairs in hypotheses.items()},
         "arms": {label: outcomes(r) for label, r in main_raw.items()},
         "training": {m.name: training_summary(work / "train" / m.name) for m in

@@ -18,7 +18,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 SECTIONS = {
     "coverage": ("(a) Demonstration coverage: DART demos vs clean demos, per head", "DART − clean"),
-    "heads_dart": ("Heads on DART demos: LatentFB vs each baseline and the scripted expert", "LatentFB − other"),
+    "heads_dart": (
+        "Heads on DART demos, each with its execution tuned on the tuning seeds: LatentFB vs each "
+        "baseline and the scripted expert",
+        "LatentFB − other",
+    ),
     "heads_clean": ("Heads on clean demos: LatentFB vs each baseline", "LatentFB − other"),
     "elbo": ("(c) ELBO balance: other loss weights vs the chosen LatentFB", "other − chosen"),
     "execution": ("(d) Execution: variants vs Algorithm 1 (mean z, argmax skill)", "variant − Algorithm 1"),
@@ -50,6 +54,25 @@ def switches(result: dict[str, Any], label: str) -> list[float] | None:
     if not per_seed or any(s is None for s in per_seed):
         return None
     return np.asarray(per_seed, dtype=float).mean(axis=(0, 2)).tolist()
+
+
+def switch_diagnosis(result: dict[str, Any], labels: list[str]) -> list[str]:
+    """Does failing go with skill chattering? Mean executed-skill switches per episode in successful vs failed
+    episodes, at each σ, pooled over training seeds."""
+    scales = result["noise_scales"]
+    lines = ["Skill switches per episode, successful / failed episodes (pooled over training seeds):", "",
+             "| arm | " + " | ".join(f"σ={s:g}" for s in scales) + " |", "|---" * (len(scales) + 1) + "|"]  # fmt: skip
+    for label in labels:
+        per_seed = result["arms"].get(label, {}).get("skill_switches") or []
+        if not per_seed or any(s is None for s in per_seed):
+            continue
+        counts, success = np.asarray(per_seed, float), arm_array(result, label).astype(bool)  # (T, S, E)
+        cells = []
+        for i in range(len(scales)):
+            won, lost = counts[:, i][success[:, i]], counts[:, i][~success[:, i]]
+            cells.append(" / ".join(f"{v.mean():.1f}" if v.size else "—" for v in (won, lost)))
+        lines.append(f"| `{label}` | " + " | ".join(cells) + " |")
+    return [*lines, ""]
 
 
 def section(result: dict[str, Any], key: str, pairs: list[list[str]]) -> tuple[list[str], list[dict[str, Any]]]:
@@ -88,6 +111,8 @@ def section(result: dict[str, Any], key: str, pairs: list[list[str]]) -> tuple[l
         )  # fmt: skip
         out.append({"section": key, "arm": arm, "reference": ref, "comparison": c})
     lines.append("")
+    if key in ("execution", "heads_dart"):
+        lines += switch_diagnosis(result, list(dict.fromkeys(label for pair in pairs for label in pair)))
     return lines, out
 
 
@@ -216,7 +241,8 @@ def write_study(result: dict[str, Any], output_dir: Path) -> Path:
         f"head), training seed 0, DART demos, {p['tune_episodes']} episodes per σ on TUNING seeds "
         f"{result['tuning_seed']}…; chosen by AUC",
         f"- evaluation: {p['eval_episodes']} episodes per σ on EVAL seeds {result['eval_seed']}… (never used for a "
-        f"decision), the same for every arm, σ and training seed; training seeds {p['seeds']}; batch "
+        f"decision), the same for every arm, σ and training seed; training seeds {p['seeds']} (clean-demo arms: "
+        f"the first {p.get('clean_seeds') or len(p['seeds'])}; the ELBO-weights arm: the first only); batch "
         f"{p['batch_size']}",
         f"- noise: observation noise std = σ × the per-dimension std of `{noise['reference_stats']['source']}` for "
         f"every arm; perturbed keys {noise['noise_keys']}; unperturbed (std < 1e-8) dims "
@@ -234,6 +260,12 @@ def write_study(result: dict[str, Any], output_dir: Path) -> Path:
         "|---|---|---|---|",
     ]
     for head, c in result["chosen"].items():
+        for label, score in c["scores"].items():
+            lines.append(f"| {head} | `{label}` | {pct(score)} | {'✓' if label == c['label'] else ''} |")
+    lines += ["", "Execution options, same budget per mixture head (Algorithm 1's deterministic execution vs two "
+              "variants), on the chosen DART model of training seed 0, tuning seeds:", "",
+              "| head | execution | tuning AUC | chosen |", "|---|---|---|---|"]  # fmt: skip
+    for head, c in result.get("chosen_execution", {}).items():
         for label, score in c["scores"].items():
             lines.append(f"| {head} | `{label}` | {pct(score)} | {'✓' if label == c['label'] else ''} |")
     lines += ["", *convergence_lines(result)]
