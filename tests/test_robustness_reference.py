@@ -228,3 +228,12 @@ def test_expert_row_needs_an_expert_and_its_name():
         evaluate_robustness(["/nonexistent"], WritingEnvConfig(), [0.0], include_expert=True)
     with pytest.raises(LatentFBError, match="policy_names: expected names other than 'expert'"):
         evaluate_robustness(["/nonexistent"], FetchPushEnvConfig(), [0.0], policy_names=["expert"], include_expert=True)
+
+
+def test_expert_only_needs_reference_stats():
+    from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
+    from lerobot_latentfb.errors import LatentFBError as Error
+    from lerobot_latentfb.evaluation.robustness import evaluate_robustness
+
+    with pytest.raises(Error, match="reference_stats"):
+        evaluate_robustness([], FetchPushEnvConfig(render_mode=None), [0.0, 0.3], include_expert=True)
