@@ -8,6 +8,13 @@ policy:
   hidden_dims: [256, 256]
   n_latent_samples: 1  # the shipped default (a step 1.85× mdn_fb's, not 7×; benchmarks/latency.md)
   optimizer_lr: 1.0e-4
+  # The paper's ELBO weights and Algorithm 1 (sampled z, argmax skill, mean action), pinned: the shipped head
+  # defaults differ where the FetchPush study found better (configuration_latentfb.HEAD_DEFAULTS).
+  recon_weight: 1.0
+  kl_z_weight: 1.0
+  sample_latent: true
+  sample_action: false
+  skill_persistence: 0.0
   device: cpu
   push_to_hub: false
 dataset:

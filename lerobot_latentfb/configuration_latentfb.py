@@ -9,7 +9,31 @@ from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 from lerobot_latentfb.errors import LatentFBError
 
 HEADS = ("latentfb", "mdn_fb", "mdn", "bc")
+# The checkpoint format this code writes and reads: bumped whenever the parameter layout or the meaning of a saved
+# field changes (tests/fixtures/checkpoints/v<N> holds one checkpoint per head of every version still readable).
+FORMAT_VERSION = 1
 SKILL_SELECTIONS = ("argmax", "sample")
+
+# Each head's shipped defaults for the fields left None below: what the FetchPush study chose for that head on
+# its TUNING seeds, trained on DART demos at batch 256 (benchmarks/fetchpush/study/STUDY.md, "Tuning"; the eval
+# seeds made no decision). Every head had the same budget: 3 training configurations, then 3 executions.
+HEAD_DEFAULTS = {
+    # lr 1e-3 over 3e-4; ELBO weights recon 0.1, KL(z) 0.1 over the paper's 1, 1 (the 28-d reconstruction term
+    # swamps the 3-d action term); z ~ q(z|o), as Algorithm 1 prints it, over the mean z and over persistence.
+    "latentfb": {"optimizer_lr": 1e-3, "hidden_dims": (256, 256), "recon_weight": 0.1, "kl_z_weight": 0.1,
+                 "sample_latent": True, "sample_action": False, "skill_persistence": 0.0},
+    # lr 3e-4; persistence 1 nat, ahead of Algorithm 1's argmax by a margin within noise on the tuning seeds and
+    # behind it on the eval seeds (STUDY.md (d)): kept, because the eval seeds choose nothing.
+    "mdn_fb": {"optimizer_lr": 3e-4, "hidden_dims": (256, 256), "recon_weight": 1.0, "kl_z_weight": 1.0,
+               "sample_latent": False, "sample_action": False, "skill_persistence": 1.0},
+    # lr 3e-4; u ~ N(mean_c, σ_c), LIBERO's GMM default, over the mean action.
+    "mdn": {"optimizer_lr": 3e-4, "hidden_dims": (256, 256), "recon_weight": 1.0, "kl_z_weight": 1.0,
+            "sample_latent": False, "sample_action": True, "skill_persistence": 0.0},
+    # 512×512 over 256×256, lr 1e-3.
+    "bc": {"optimizer_lr": 1e-3, "hidden_dims": (512, 512), "recon_weight": 1.0, "kl_z_weight": 1.0,
+           "sample_latent": False, "sample_action": False, "skill_persistence": 0.0},
+}  # fmt: skip
+EXECUTION_KEYS = ("sample_latent", "sample_action", "skill_persistence")  # change execution, not training
 
 
 @PreTrainedConfig.register_subclass("latentfb")
@@ -45,7 +69,7 @@ class LatentFBConfig(PreTrainedConfig):
     head: str = "latentfb"  # latentfb | mdn_fb | mdn | bc (see class docstring)
     n_skills: int = 20  # C: number of skills / mixture components (paper FetchPush: 20)
     latent_dim: int = 16  # S: latent state dimension (paper FetchPush: 16)
-    hidden_dims: tuple[int, ...] = (256, 256)  # encoder / decoder MLP widths (paper BC: 2 × 256)
+    hidden_dims: tuple[int, ...] | None = None  # encoder / decoder MLP widths (paper BC: 2 × 256; HEAD_DEFAULTS)
     std_floor: float = 1e-4  # floor added after softplus to the latent stds (encoder σ, Σ_dec, σ_z)
     # Floor of the action stds σ_u(z, c) / MDN σ_i(z), in normalised action units (robomimic: 1e-4).
     # A tiny floor lets exactly repeated actions (a scripted expert's zeros) become density spikes worth
@@ -58,30 +82,48 @@ class LatentFBConfig(PreTrainedConfig):
     # VAE default: an unbiased ELBO estimate at batch 256, and a step 1.85× an mdn_fb step instead of 7×
     # (benchmarks/latency.md, which also reports the estimate's variance at 1 and 10 samples).
     n_latent_samples: int = 1
-    recon_weight: float = 1.0  # weight of E_q[log p(o|z)]
+    recon_weight: float | None = None  # weight of E_q[log p(o|z)] (paper 1; latentfb default 0.1, HEAD_DEFAULTS)
     action_weight: float = 1.0  # weight of E_q[Σ_c q(δ=c|z,u) log p(u|δ=c,z)]
-    kl_z_weight: float = 1.0  # weight of KL(q(z|o) ‖ p(z))
+    kl_z_weight: float | None = None  # weight of KL(q(z|o) ‖ p(z)) (paper 1; latentfb default 0.1, HEAD_DEFAULTS)
     kl_delta_weight: float = 1.0  # weight of E_q[KL(q(δ|z,u) ‖ p(δ|z))]
 
     # Execution (Algorithm 1).
-    sample_latent: bool = False  # z ~ q(z|o) instead of its mean μ(o)
+    sample_latent: bool | None = None  # z ~ q(z|o) instead of its mean μ(o) (Algorithm 1 samples; HEAD_DEFAULTS)
     skill_selection: str = "argmax"  # argmax | sample: how c is drawn from p(δ|z)
-    sample_action: bool = False  # u ~ N(mean_c, σ_u) instead of the mean (False = low-noise eval)
+    sample_action: bool | None = None  # u ~ N(mean_c, σ_u) instead of the mean (HEAD_DEFAULTS: mdn samples)
     # Not in the paper: hysteresis. Keep the previous step's skill unless the switcher's choice is more than
     # this many nats more likely under p(δ|z); 0 = Algorithm 1's memoryless argmax. Tested in the study (d).
-    skill_persistence: float = 0.0
+    skill_persistence: float | None = None  # nats (HEAD_DEFAULTS: 1.0 for mdn_fb, 0 for the others)
 
-    # Training preset (paper: Adam, lr 1e-4).
-    optimizer_lr: float = 1e-4  # Adam learning rate
+    # Training preset (paper: Adam, lr 1e-4, batch 32; the head defaults were tuned at batch 256).
+    optimizer_lr: float | None = None  # Adam learning rate η (HEAD_DEFAULTS: 1e-3 or 3e-4)
     optimizer_weight_decay: float = 0.0  # Adam weight decay
 
     # Hub: off by default, so training never asks for a repo id (LeRobot's default is True).
     push_to_hub: bool = False
 
+    # Checkpoint format of config.json (a checkpoint without the field predates it and has format 1's layout).
+    format_version: int = FORMAT_VERSION
+
     def __post_init__(self):
         super().__post_init__()
         if self.head not in HEADS:
             raise LatentFBError("policy.head", f"one of {HEADS}", repr(self.head), "pass --policy.head=latentfb")
+        if self.push_to_hub and not self.repo_id:  # at parse time: before training, not after it
+            raise LatentFBError("policy.repo_id", "a hub repo id when policy.push_to_hub=true", repr(self.repo_id),
+                                "pass --policy.repo_id=<user>/<name>, or --policy.push_to_hub=false")  # fmt: skip
+        if self.format_version != FORMAT_VERSION:
+            raise LatentFBError(
+                "format_version", f"checkpoint format {FORMAT_VERSION} (this lerobot-latentfb)",
+                repr(self.format_version),
+                "load it with the lerobot-latentfb release that wrote it"
+                if isinstance(self.format_version, int) and self.format_version > FORMAT_VERSION
+                else "convert the checkpoint (see the README's 'Checkpoint format' notes)",
+            )  # fmt: skip
+        for key, value in HEAD_DEFAULTS[self.head].items():  # None = the head's shipped default
+            if getattr(self, key) is None:
+                setattr(self, key, value)
+        self.hidden_dims = tuple(self.hidden_dims)
         checks = {
             "policy.n_skills": (self.n_skills, 1),
             "policy.latent_dim": (self.latent_dim, 1),

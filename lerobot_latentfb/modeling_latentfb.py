@@ -45,10 +45,17 @@ class LatentFBPolicy(PreTrainedPolicy):
         config.validate_features()
         self.config = config
         self.model = LatentFB(config)
+        self.training_forwards = 0  # training-mode forward calls: the step a non-finite loss names
         self.reset()
 
     def get_optim_params(self) -> dict:
         return self.parameters()
+
+    def generate_model_card(self, dataset_repo_id, model_type, license, tags, cfg=None, dataset_meta=None):
+        """LeRobot's push_model_to_hub asks for the card here: ours says what the model is (hub.model_card)."""
+        from lerobot_latentfb.hub import command_line, model_card
+
+        return model_card(self.config, self.config.repo_id, dataset_repo_id, command_line())
 
     def reset(self) -> None:
         """Called at every rollout start."""
@@ -103,12 +110,35 @@ class LatentFBPolicy(PreTrainedPolicy):
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
         """Loss = −ELBO (latentfb), −log p(u|z) (mdn_fb, mdn) or MSE (bc); per-term means in the dict."""
         self._check_batch(batch, need_action=True, history=self.config.n_obs_steps > 1)
+        if self.training:
+            self.training_forwards += 1
         obs, h = self.model.features(batch)
         per_sample, terms = self.model.head.loss(h, obs, batch[ACTION])
         info = {name: value.mean().item() for name, value in terms.items()}
+        loss = per_sample.mean()
+        if not math.isfinite(loss.item()):  # raised before backward and the optimizer step: weights stay finite
+            self._non_finite_loss(batch, obs, terms, per_sample)
         if reduction == "none":
             return per_sample, info
-        return per_sample.mean(), info
+        return loss, info
+
+    def _non_finite_loss(self, batch: dict[str, Tensor], obs: Tensor, terms: dict[str, Tensor], per_sample: Tensor):
+        """Name what went non-finite: an input key, else the loss terms, the step and the batch rows."""
+        for key in [*self.config.state_keys, ACTION]:
+            bad = (~torch.isfinite(batch[key])).sum().item()
+            if bad:
+                raise LatentFBError(key, "finite values in the training batch", f"{bad} NaN/inf entries",
+                                    "clean the dataset (LeRobotDataset frames) before training")  # fmt: skip
+        bad_terms = [name for name, value in terms.items() if not torch.isfinite(value).all()]
+        rows = torch.nonzero(~torch.isfinite(per_sample)).flatten()
+        frames = batch["index"][rows].flatten().tolist() if "index" in batch else rows.tolist()
+        raise LatentFBError(
+            "loss", "a finite loss",
+            f"non-finite term(s) {bad_terms} at training step {self.training_forwards} (forward calls of this "
+            f"process), batch {'frame indices' if 'index' in batch else 'rows'} {frames[:10]}",
+            "lower --policy.optimizer_lr or raise --policy.std_floor / --policy.action_std_floor; nothing was saved "
+            "after this step",
+        )  # fmt: skip
 
     # --- execution ----------------------------------------------------------------------------------
     @torch.no_grad()

@@ -10,6 +10,7 @@ checkpoint written here loads exactly like a `lerobot-train` one.
 import copy
 import json
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -41,7 +42,7 @@ def normalised_frames(dataset: LeRobotDataset, preprocess, n_obs_steps: int = 1)
     return frames
 
 
-@dataclass
+@dataclass(frozen=True)
 class Plateau:
     """Train until held-out demos stop improving (instead of a fixed budget that favours fast learners).
 
@@ -82,12 +83,13 @@ def train_in_memory(
     progress: bool = True,
     val_dataset: LeRobotDataset | None = None,
     plateau: Plateau | None = None,
+    on_step: Callable[[int, LatentFBPolicy, dict[str, torch.Tensor]], None] | None = None,
 ) -> Path:
     """Train `config` on `dataset`; returns `output_dir/pretrained_model` (policy + processors).
 
     Fixed budget: `steps`. With `val_dataset` and `plateau`: until the held-out plateau (see `Plateau`;
     `steps` is then ignored), normalised with the TRAINING stats; the learning curve goes to
-    training_log.json.
+    training_log.json. `on_step(step, policy, batch)` runs after every optimizer step (the soak's monitor).
     """
     torch.manual_seed(seed)
     features = dataset_to_policy_features(dataset.meta.features)
@@ -109,11 +111,14 @@ def train_in_memory(
     best_state, best_step = None, 0
     for step in tqdm(range(1, max_steps + 1), desc=f"train {config.head}", disable=not progress):
         idx = torch.randint(0, n, (batch_size,))
-        loss, info = policy.forward({k: v[idx] for k, v in frames.items()})
+        batch = {k: v[idx] for k, v in frames.items()}
+        loss, info = policy.forward(batch)
         optimizer.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(policy.parameters(), optimizer_cfg.grad_clip_norm)
         optimizer.step()
+        if on_step is not None:
+            on_step(step, policy, batch)
         if step % every and step != max_steps:
             continue
         row = {"step": step, "loss": loss.item(), **info, **(held_out_metrics(policy, val) if val else {})}

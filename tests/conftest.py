@@ -25,6 +25,14 @@ def small_config(
         latent_dim=4,
         hidden_dims=(32, 32),
         n_latent_samples=3,
+        # The paper's ELBO (weights 1), lr and Algorithm 1 with the mean z, pinned: these tests check the
+        # equations and the execution paths, not the shipped head defaults (HEAD_DEFAULTS, tested on their own).
+        recon_weight=1.0,
+        kl_z_weight=1.0,
+        sample_latent=False,
+        sample_action=False,
+        skill_persistence=0.0,
+        optimizer_lr=1e-4,
         device="cpu",
         input_features={"observation.state": PolicyFeature(FeatureType.STATE, (state_dim,))},
         output_features={"action": PolicyFeature(FeatureType.ACTION, (action_dim,))},

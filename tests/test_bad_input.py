@@ -81,6 +81,36 @@ def test_non_finite_observation_at_select_action(bad):
         small_policy().select_action(batch)
 
 
+@pytest.mark.parametrize("key", ["observation.state", "action"])
+def test_non_finite_training_batch_names_the_key(key):
+    batch = random_batch(4)
+    batch[key][2, 0] = float("nan")
+    with raises(f"{key}.*finite values in the training batch.*1 NaN/inf"):
+        small_policy().forward(batch)
+
+
+@pytest.mark.parametrize("head", ["latentfb", "mdn_fb", "mdn", "bc"])
+def test_non_finite_loss_stops_training_before_the_optimizer_step(head):
+    """Finite inputs, weights driven to inf: the loss names the terms, the step and the batch's frames, and the
+    error comes before backward(), so the optimizer never steps on it and no weight becomes NaN."""
+    policy = small_policy(head)
+    policy.train()
+    optimizer = torch.optim.Adam(policy.parameters(), lr=1e-3)
+    batch = {**random_batch(4), "index": torch.tensor([10, 11, 12, 13])}
+    policy.forward(batch)[0].backward()  # step 1 is fine
+    optimizer.step()
+    optimizer.zero_grad()
+    with torch.no_grad():
+        policy.model.backbone.trunk[0].weight.fill_(float("inf"))
+    before = {n: p.clone() for n, p in policy.named_parameters()}
+    with raises("loss.*non-finite term\\(s\\) \\[.+\\] at training step 2.*frame indices \\[10, 11, 12, 13\\]"):
+        loss, _ = policy.forward(batch)
+        loss.backward()
+        optimizer.step()
+    for name, p in policy.named_parameters():
+        torch.testing.assert_close(p, before[name], equal_nan=True)  # no step was taken
+
+
 def test_missing_normalisation_stats():
     cfg = small_config()
     stats = {"action": {"mean": torch.zeros(3), "std": torch.ones(3)}}

@@ -23,3 +23,7 @@ def test_config_parses_with_the_papers_fetchpush_settings(path):
     assert cfg.policy.push_to_hub is False and cfg.wandb.enable is False
     assert cfg.policy.latent_dim == 16 and cfg.policy.optimizer_lr == 1e-4 and cfg.batch_size == 32
     assert cfg.policy.n_skills == (10 if cfg.policy.head == "mdn" else 20)
+    # The paper's ELBO and Algorithm 1 are pinned (the shipped head defaults differ, HEAD_DEFAULTS).
+    p = cfg.policy
+    assert (p.recon_weight, p.kl_z_weight, p.sample_latent, p.sample_action, p.skill_persistence) == (
+        1.0, 1.0, True, False, 0.0)  # fmt: skip

@@ -5,7 +5,9 @@ import json
 import pytest
 
 from lerobot_latentfb.evaluation import fetchpush_bench as bench
+from lerobot_latentfb.evaluation import study
 from lerobot_latentfb.evaluation.fetchpush_report import write_results
+from lerobot_latentfb.training import Plateau
 
 
 def test_plan_shares_identical_runs_between_experiments():
@@ -19,7 +21,11 @@ def test_plan_shares_identical_runs_between_experiments():
         bench.Run("mdn", 10, 1.0, 0) in experiments["skills"]
         and bench.Run("mdn", 10, 1.0, 0) in experiments["fractions"]
     )
-    assert len(unique) == 9  # 4 skills + (bc 25/100, mdn10 25, latentfb20 25) + mdn20, mdn_fb20
+    assert len(unique) == 9 * 3  # per seed: 4 skills + (bc 25/100, mdn10 25, latentfb20 25) + mdn20, mdn_fb20
+    # The ablation's models are the study's (one protocol, one label): quick finds them in the shared cache.
+    assert bench.Run("mdn", 20, 1.0, 0).arm.label == "mdn_dart_optimizer_lr=0.0003+sample_action=True"
+    assert bench.Run("bc", 1, 0.25, 0).arm.label == "bc_dart_f25_hidden_dims=512x512"
+    assert bench.PRESETS["quick"].protocol == study.PRESETS["study"].protocol
 
 
 def test_aggregate_is_mean_and_std_over_training_seeds():
@@ -34,8 +40,9 @@ def test_aggregate_is_mean_and_std_over_training_seeds():
 @pytest.mark.slow
 def test_tiny_benchmark_writes_results_tables_and_plots(tmp_path):
     tiny = bench.Preset(
-        n_demos=4, skills_grid=(), fractions=(0.5, 1.0), seeds=(0,), steps=20, batch_size=32, lr=1e-3,
-        noise_scales=(0.0, 0.3), n_eval_episodes=2, experiments=("fractions", "ablation"),
+        n_demos=6, skills_grid=(), fractions=(0.5, 1.0), seeds=(0,), noise_scales=(0.0, 0.3), n_eval_episodes=2,
+        experiments=("fractions", "ablation"), val_fraction=0.25, batch_size=32,
+        plateau=Plateau(eval_every=10, patience=1, min_steps=10, max_steps=20),
     )  # fmt: skip
     out = tmp_path / "results"
     result = bench.run_benchmark("tiny", out, tmp_path / "work", "pytest", preset=tiny)
@@ -49,6 +56,14 @@ def test_tiny_benchmark_writes_results_tables_and_plots(tmp_path):
     assert "(b) by training-set fraction" in md and "(c) ablation" in md and "## Targets" in md
     # The scripted expert is a reference row under the same noise, which is one std for every model.
     assert saved["expert"]["success"][0] == 1.0 and "scripted expert" in md
-    assert saved["noise_reference"]["source"].endswith("fetch_push_4")
+    assert saved["noise_reference"]["source"].endswith("clean")  # the clean demos' std, as in the study
+    # Every head trained at its shipped defaults, to the plateau criterion (here: its tiny cap).
+    assert saved["head_defaults"]["bc"]["hidden_dims"] == [512, 512]
+    assert all(run["steps"] <= 20 for run in saved["runs"].values())
+    assert saved["runs"]["latentfb_C20_f100_s0"]["arm"] == "latentfb_dart+sample_latent=True"
+    assert "reached it before the cap" in md and "sample_latent=True" in md
+    # A rerun finds every model and evaluation in the cache and gives the same results.
+    again = bench.run_benchmark("tiny", out, tmp_path / "work", "pytest", preset=tiny)
+    assert again["runs"] == saved["runs"]
     assert "ΔAUC vs MDN" in md and "[95% CI]" in md  # paired intervals from the per-episode outcomes
     assert (out / "robustness.png").is_file() and (out / "ablation.png").is_file()

@@ -33,7 +33,9 @@ def tiny_policies(root: Path, repo_id: str, heads=HEADS) -> dict[str, Path]:
     dataset = LeRobotDataset(repo_id, root=root / "data")
     paths = {}
     for head in heads:
-        config = LatentFBConfig(head=head, n_skills=3, latent_dim=4, hidden_dims=(16, 16), n_latent_samples=2)
+        # Deterministic execution (mean z, mean action, no persistence): the σ = 0 checks below need it.
+        config = LatentFBConfig(head=head, n_skills=3, latent_dim=4, hidden_dims=(16, 16), n_latent_samples=2,
+                                sample_latent=False, sample_action=False, skill_persistence=0.0)  # fmt: skip
         config.device = "cpu"
         paths[head] = train_in_memory(config, dataset, 10, 32, seed=0, output_dir=root / head, progress=False)
     return paths

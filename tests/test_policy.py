@@ -1,10 +1,14 @@
 """The policy's behaviour: losses, gradients, execution (Algorithm 1), skills, checkpoints."""
 
+import json
+
+import draccus
 import pytest
 import torch
 from conftest import HEADS, random_batch, small_config, small_policy
 
 from lerobot_latentfb import equations as eq
+from lerobot_latentfb.configuration_latentfb import HEAD_DEFAULTS, LatentFBConfig
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
 
@@ -182,14 +186,34 @@ def test_save_and_load_round_trip_gives_identical_actions(head, tmp_path):
     assert loaded.config.head == head and loaded.config.push_to_hub is False
 
 
-def test_default_config_is_the_papers_fetchpush_setup():
-    cfg = small_config("latentfb", n_skills=20, latent_dim=16, hidden_dims=(256, 256), n_latent_samples=10)
-    default = type(cfg)()
+def test_default_config_is_the_papers_fetchpush_architecture_with_each_heads_tuned_settings():
+    default = LatentFBConfig()
     # n_latent_samples departs from the authors' 10 (a named, documented default; see the config comment).
     assert (default.n_skills, default.latent_dim, default.n_latent_samples) == (20, 16, 1)
-    assert default.skill_persistence == 0.0 and default.skill_selection == "argmax"  # Algorithm 1
-    assert default.optimizer_lr == 1e-4 and default.get_optimizer_preset().lr == 1e-4
-    assert default.push_to_hub is False and default.head == "latentfb"
+    assert default.skill_selection == "argmax" and default.push_to_hub is False and default.head == "latentfb"
+    # Fields left None take the head's shipped defaults (chosen by the FetchPush study on its tuning seeds).
+    for head in HEADS:
+        cfg = LatentFBConfig(head=head)
+        for key, value in HEAD_DEFAULTS[head].items():
+            assert getattr(cfg, key) == value, (head, key)
+        assert cfg.get_optimizer_preset().lr == HEAD_DEFAULTS[head]["optimizer_lr"]
+    lfb = LatentFBConfig()
+    assert (lfb.recon_weight, lfb.kl_z_weight, lfb.sample_latent, lfb.optimizer_lr) == (0.1, 0.1, True, 1e-3)
+    assert LatentFBConfig(head="bc").hidden_dims == (512, 512)
+    assert LatentFBConfig(head="mdn_fb").skill_persistence == 1.0 and LatentFBConfig(head="mdn").sample_action
+    # An explicit value wins, also from the command line (draccus parses the optional fields).
+    paper = draccus.parse(LatentFBConfig, args=["--head=latentfb", "--recon_weight=1.0", "--sample_latent=false",
+                                                "--optimizer_lr=1e-4", "--hidden_dims=[64,64]"])  # fmt: skip
+    assert (paper.recon_weight, paper.kl_z_weight, paper.sample_latent) == (1.0, 0.1, False)
+    assert (paper.optimizer_lr, paper.hidden_dims) == (1e-4, (64, 64))
+
+
+def test_head_defaults_are_saved_resolved_in_config_json(tmp_path):
+    policy = small_policy("mdn_fb", skill_persistence=None, optimizer_lr=None)  # take mdn_fb's defaults
+    policy.save_pretrained(tmp_path)
+    saved = json.loads((tmp_path / "config.json").read_text())
+    assert saved["skill_persistence"] == 1.0 and saved["optimizer_lr"] == 3e-4  # no None: reloads identically
+    assert LatentFBPolicy.from_pretrained(tmp_path).config.skill_persistence == 1.0
 
 
 def test_history_encoder_trains_on_sequences_and_queues_observations_at_inference():

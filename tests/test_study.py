@@ -4,20 +4,20 @@ import json
 
 import pytest
 
-from lerobot_latentfb.evaluation import study
+from lerobot_latentfb.evaluation import pipeline, study
 from lerobot_latentfb.scripts.bench import main as bench_main
 
 
 def test_canonical_settings_give_one_label_per_configuration():
     # Values equal to the head's starting point are dropped, the rest sorted: the same model, one label.
-    assert study.canonical("latentfb", {"recon_weight": 0.1, "kl_z_weight": 0.1}) == ()
-    assert study.canonical("mdn", {"optimizer_lr": 1e-3}) == ()
-    a = study.canonical("latentfb", {"recon_weight": 1.0, "kl_z_weight": 1.0})
-    b = study.canonical("latentfb", {"kl_z_weight": 1.0, "recon_weight": 1.0})
+    assert pipeline.canonical("latentfb", {"recon_weight": 0.1, "kl_z_weight": 0.1}) == ()
+    assert pipeline.canonical("mdn", {"optimizer_lr": 1e-3}) == ()
+    a = pipeline.canonical("latentfb", {"recon_weight": 1.0, "kl_z_weight": 1.0})
+    b = pipeline.canonical("latentfb", {"kl_z_weight": 1.0, "recon_weight": 1.0})
     assert a == b == (("kl_z_weight", 1.0), ("recon_weight", 1.0))
-    model = study.Model("latentfb", "dart", a, 0.25, 2)
+    model = pipeline.Model("latentfb", "dart", a, 0.25, 2)
     assert model.label == "latentfb_dart_f25_kl_z_weight=1.0_recon_weight=1.0" and model.name.endswith("_s2")
-    cfg = study.config_for(model)
+    cfg = pipeline.config_for(model)
     assert (cfg.recon_weight, cfg.kl_z_weight, cfg.optimizer_lr) == (1.0, 1.0, 1e-3)
 
 
@@ -72,7 +72,8 @@ def test_tiny_study_writes_its_report_and_resumes(tmp_path, capsys):
     report = json.loads((out / "study_report.json").read_text())
     assert {r["section"] for r in report} >= {"coverage", "heads_dart", "elbo", "execution"}
     # Resume: nothing is retrained or re-evaluated (the checkpoints and cached evaluations are kept).
-    ckpt = next((work / "study_tiny" / "train").glob("latentfb_dart_s0")) / "pretrained_model" / "model.safetensors"
+    root = work / preset.protocol.id  # the cache root of the study_tiny protocol
+    ckpt = root / "train" / "latentfb_dart_s0" / "pretrained_model" / "model.safetensors"
     stamp = ckpt.stat().st_mtime_ns
     bench_main(args)
     assert ckpt.stat().st_mtime_ns == stamp

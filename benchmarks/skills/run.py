@@ -26,14 +26,17 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot_latentfb import LatentFBConfig
 from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
 from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
-from lerobot_latentfb.evaluation.fetchpush_bench import LATENTFB_TUNED
 from lerobot_latentfb.evaluation.latents import encode_episodes, load_checkpoint
 from lerobot_latentfb.evaluation.skill_report import skill_summary
 from lerobot_latentfb.evaluation.stability_report import stability_summary
 from lerobot_latentfb.training import train_in_memory
 
 HERE = Path(__file__).parent
-HEADS = {"MDN(20)": ("mdn", {}), "LatentFB(20)": ("latentfb", LATENTFB_TUNED)}
+# The settings this benchmark's committed results were made with, pinned (the shipped head defaults changed
+# after them): the earlier ELBO weights and 2 z-samples, and Algorithm 1's deterministic execution.
+LATENTFB_TUNED = {"n_latent_samples": 2, "recon_weight": 0.1, "kl_z_weight": 0.1}
+DETERMINISTIC = {"sample_latent": False, "sample_action": False, "skill_persistence": 0.0}
+HEADS = {"MDN(20)": ("mdn", DETERMINISTIC), "LatentFB(20)": ("latentfb", {**LATENTFB_TUNED, **DETERMINISTIC})}
 
 
 def train(head: str, overrides: dict, root: Path, n_train: int, steps: int, out: Path) -> Path:

@@ -26,7 +26,6 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.datasets import letters
 from lerobot_latentfb.envs.writing import WritingEnvConfig
-from lerobot_latentfb.evaluation.fetchpush_bench import LATENTFB_TUNED
 from lerobot_latentfb.evaluation.latent_frechet import evaluate_latent_frechet
 from lerobot_latentfb.evaluation.latents import encode_episodes, load_checkpoint
 from lerobot_latentfb.evaluation.robustness import machine_info
@@ -37,9 +36,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 HERE = Path(__file__).parent
+# The settings this benchmark's committed results were made with, pinned (the shipped head defaults changed
+# after them): the earlier ELBO weights and 2 z-samples, and Algorithm 1's deterministic execution.
+LATENTFB_TUNED = {"n_latent_samples": 2, "recon_weight": 0.1, "kl_z_weight": 0.1}
+DETERMINISTIC = {"sample_latent": False, "sample_action": False, "skill_persistence": 0.0}
+
 LETTERS = ("a", "m", "o", "q")  # the letters of Fig. 6
 # name: (head, extra config); LatentFB uses the FetchPush benchmark's tuned loss weights, unchanged here
-POLICIES = {"MDN": ("mdn", {}), "LatentFB": ("latentfb", LATENTFB_TUNED)}
+POLICIES = {"MDN": ("mdn", DETERMINISTIC), "LatentFB": ("latentfb", {**LATENTFB_TUNED, **DETERMINISTIC})}
 # n_obs_steps 4: the paper encodes the writing history with an LSTM (both heads share the encoder).
 MODEL = {
     "n_skills": 10, "latent_dim": 8, "hidden_dims": (128, 128), "n_obs_steps": 4, "optimizer_lr": 1e-3, "device": "cpu"

@@ -36,15 +36,20 @@ def targets(result: dict[str, Any]) -> list[str]:
     lines = []
     full = t.get("fractions", {})
     lfb, mdn, bc = full.get("latentfb/1.0"), full.get("mdn/1.0"), full.get("bc/1.0")
+    mdn_name = "MDN(10)"
     if lfb is None and "demo" in t:
-        lfb, mdn = t["demo"].get("latentfb"), t["demo"].get("mdn")
+        lfb, mdn, mdn_name = t["demo"].get("latentfb"), t["demo"].get("mdn"), "MDN(20)"
     if lfb:
         s0 = lfb["success0"][0]
         lines.append(f"- LatentFB(20) success at σ=0 ≥ 95%: {100 * s0:.1f}% → {'met' if s0 >= 0.95 else 'NOT met'}")
-    for name, other in (("MDN(10)", mdn), ("BC", bc)):
+    for name, other in ((mdn_name, mdn), ("BC", bc)):
         if lfb and other:
             gap = 100 * (lfb["auc"][0] - other["auc"][0])
             lines.append(f"- AUC LatentFB(20) − {name} ≥ +8 points: {gap:+.1f} → {'met' if gap >= 8 else 'NOT met'}")
+    abl = t.get("ablation", {})
+    if abl.get("latentfb") and abl.get("mdn_fb"):
+        gap = 100 * (abl["latentfb"]["auc"][0] - abl["mdn_fb"]["auc"][0])
+        lines.append(f"- AUC LatentFB(20) − MDN+FB(20) ≥ 0: {gap:+.1f} → {'met' if gap >= 0 else 'NOT met'}")
     lfb25, mdn25 = full.get("latentfb/0.25"), full.get("mdn/0.25")
     if lfb25 and mdn25:
         gap = 100 * (lfb25["auc"][0] - mdn25["auc"][0])
@@ -105,6 +110,19 @@ def plot_curves(result: dict[str, Any], rows: dict[str, str], path: Path, title:
     plt.close(fig)
 
 
+def convergence(result: dict[str, Any]) -> str:
+    """How many models reached their plateau before the step cap, and the mean steps run."""
+    runs = list(result["runs"].values())
+    done = sum(r.get("plateau_step") is not None for r in runs)
+    steps = np.mean([r["steps"] for r in runs])
+    return f"{done}/{len(runs)} models reached it before the cap (the others stopped at it), mean {steps:.0f} steps"
+
+
+def head_settings(result: dict[str, Any]) -> str:
+    return "; ".join(f"{NAMES[h]} {', '.join(f'{k}={v}' for k, v in d.items())}"
+                     for h, d in result["head_defaults"].items())  # fmt: skip
+
+
 def write_results(result: dict[str, Any], output_dir: Path) -> Path:
     t, p = result["tables"], result["preset_config"]
     m = result["machine"]
@@ -116,13 +134,15 @@ def write_results(result: dict[str, Any], output_dir: Path) -> Path:
         f"(training {result['train_seconds'] / 60:.1f} min)",
         f"- machine: {m['host']}, {m['platform']}, {m['cpu_count']} CPUs, GPU {m['gpu']}; Python {m['python']}, "
         f"torch {m['torch']}, lerobot {m['lerobot']}",
-        f"- data: {result['n_train_episodes']} scripted-expert demos (seeds 0…); evaluation: "
-        f"{p['n_eval_episodes']} episodes per scale on seeds {result['episode_seeds'][0]}…"
+        f"- data: {result['n_train_episodes']} DART demos kept of {p['n_demos']} (scripted expert, execution noise "
+        f"{p['execution_noise']}, clean actions recorded; seeds 0…), the last {p['val_fraction']:.0%} held out for "
+        f"the plateau; evaluation: {p['n_eval_episodes']} episodes per scale on seeds {result['episode_seeds'][0]}…"
         f"{result['episode_seeds'][-1]}, the same for every model and scale",
         f"- training: `training.train_in_memory` (lerobot-train's policy, processors, optimizer preset and "
-        f"checkpoint format), {p['steps']} steps, batch {p['batch_size']}, Adam lr {p['lr']}, training seeds "
-        f"{list(p['seeds'])}; LatentFBConfig defaults (S=16, hidden 256×256, action std floor 0.05) and for "
-        f"latentfb only: {p['latentfb_overrides'] or 'none'}",
+        f"checkpoint format), batch {p['batch_size']}, training seeds {list(p['seeds'])}, until the held-out "
+        f"plateau (`training.Plateau` {p['plateau']}): {convergence(result)}",
+        f"- settings: each head at its shipped defaults (`configuration_latentfb.HEAD_DEFAULTS`, chosen on the "
+        f"study's tuning seeds): {head_settings(result)}",
         "- cells: success at σ=0 / robustness AUC over σ ∈ "
         f"{result['noise_scales']}, in %, mean ± std over training seeds",
     ]
@@ -137,9 +157,9 @@ def write_results(result: dict[str, Any], output_dir: Path) -> Path:
                      f"{' / '.join(f'{100 * v:.0f}' for v in e['success'])} %, AUC {100 * e['auc']:.1f}")  # fmt: skip
     lines.append("")
     if "demo" in t:
-        lines += ["## LatentFB(20) vs MDN(10)", ""]
-        lines += paired_lines(result, {"LatentFB(20)": "latentfb_C20", "MDN(10)": "mdn_C10"}, "MDN(10)")
-        plot_curves(result, {"LatentFB(20)": "latentfb_C20", "MDN(10)": "mdn_C10"}, output_dir / "robustness.png",
+        lines += ["## LatentFB(20) vs MDN(20)", ""]
+        lines += paired_lines(result, {"LatentFB(20)": "latentfb_C20", "MDN(20)": "mdn_C20"}, "MDN(20)")
+        plot_curves(result, {"LatentFB(20)": "latentfb_C20", "MDN(20)": "mdn_C20"}, output_dir / "robustness.png",
                     "FetchPush: success vs observation noise")  # fmt: skip
     if "skills" in t:
         lines += ["## (a) by number of skills (paper Table IV a)", ""]

@@ -12,70 +12,31 @@ Noise has one definition for every arm: σ × the clean dataset's per-dimension 
 """
 
 import json
-import multiprocessing as mp
-import os
-import shutil
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-import datasets
-import torch
-from lerobot.datasets.lerobot_dataset import LeRobotDataset
-from tqdm import tqdm
-
-from lerobot_latentfb.configuration_latentfb import LatentFBConfig
-from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
-from lerobot_latentfb.evaluation.fetchpush_bench import _commit, collect
 from lerobot_latentfb.evaluation.paired import auc_of_curves
-from lerobot_latentfb.evaluation.robustness import evaluate_robustness, machine_info
-from lerobot_latentfb.training import Plateau, train_in_memory
+from lerobot_latentfb.evaluation.pipeline import (
+    HEAD_BASE,
+    Arm,
+    Model,
+    Protocol,
+    Settings,
+    canonical,
+    collect_both,
+    commit,
+    evaluate_all,
+    open_cache,
+    train_all,
+    training_summary,
+)  # fmt: skip
+from lerobot_latentfb.evaluation.robustness import machine_info
+from lerobot_latentfb.training import Plateau
 
 TUNING_SEED = 100_000  # tuning episodes: decisions are made here
 STUDY_EVAL_SEED = 300_000  # evaluation episodes: reported, never used for a decision
-Settings = tuple[tuple[str, Any], ...]  # LatentFBConfig overrides, hashable
-
-
-def _text(value: Any) -> str:
-    """A setting's value as a folder-name-safe string: (512, 512) → 512x512."""
-    return "x".join(map(str, value)) if isinstance(value, tuple | list) else str(value)
-
-
-@dataclass(frozen=True)
-class Model:
-    """One trained model: head, data ('clean' | 'dart'), config overrides, data fraction, training seed."""
-
-    head: str
-    data: str
-    settings: Settings = ()
-    fraction: float = 1.0
-    seed: int = 0
-
-    @property
-    def label(self) -> str:
-        """The arm this model belongs to (every field but the seed)."""
-        extra = "".join(f"_{k}={_text(v)}" for k, v in self.settings)
-        frac = "" if self.fraction == 1.0 else f"_f{int(100 * self.fraction)}"
-        return f"{self.head}_{self.data}{frac}{extra}"
-
-    @property
-    def name(self) -> str:
-        return f"{self.label}_s{self.seed}"
-
-
-@dataclass(frozen=True)
-class Arm:
-    """What is evaluated: the models of one label, optionally with execution overrides (no retraining)."""
-
-    model: Model  # its seed is ignored: every training seed of the preset is evaluated
-    execution: Settings = ()
-    first_seed_only: bool = False  # trained and evaluated with the first training seed only (time budget)
-
-    @property
-    def label(self) -> str:
-        return self.model.label + "".join(f"+{k}={_text(v)}" for k, v in self.execution)
 
 
 @dataclass
@@ -95,18 +56,12 @@ class StudyPreset:
     clean_seeds: int | None = None  # the clean-demo arms use only this many of `seeds` (None: all)
     workers: int = 2
 
+    @property
+    def protocol(self) -> Protocol:
+        return Protocol(self.n_demos, self.dart_noise, self.val_fraction, self.batch_size, self.plateau)
 
-BASE = {"optimizer_lr": 1e-3}  # shared by every head before tuning (the quick preset's rate)
-# The ELBO weights of the earlier benchmark (recon 0.1, KL(z) 0.1): latentfb's starting point, tested
-# against the paper's (1, 1) in tuning and in (c); named options of LatentFBConfig.
-HEAD_BASE = {"latentfb": {"recon_weight": 0.1, "kl_z_weight": 0.1}}
+
 PAPER_ELBO = {"recon_weight": 1.0, "kl_z_weight": 1.0}
-
-
-def canonical(head: str, settings: dict[str, Any]) -> Settings:
-    """Overrides in a fixed order, without those equal to the head's starting point (one label per config)."""
-    base = {**BASE, **HEAD_BASE.get(head, {})}
-    return tuple(sorted((k, v) for k, v in settings.items() if base.get(k, object()) != v))
 
 
 LR3 = {"optimizer_lr": 3e-4}
@@ -124,99 +79,6 @@ PRESETS = {
     "study_tiny": StudyPreset(8, 0.3, 0.25, 32, Plateau(eval_every=10, patience=1, min_steps=10, max_steps=30),
                               (0.0, 0.3), {h: ({}, LR3) for h in TUNING}, 2, 2, (0, 1)),
 }  # fmt: skip
-
-
-def config_for(model: Model) -> LatentFBConfig:
-    settings = {**BASE, **HEAD_BASE.get(model.head, {}), **dict(model.settings)}
-    return LatentFBConfig(head=model.head, device="cpu", push_to_hub=False, **settings)
-
-
-def train_model(model: Model, preset: StudyPreset, data_root: Path, n_episodes: int, out: Path) -> Path:
-    """Train one model to its held-out plateau in a worker (skipped when its checkpoint exists)."""
-    ckpt = out / "pretrained_model"
-    if (ckpt / "model.safetensors").is_file():
-        return ckpt
-    torch.set_num_threads(1)
-    datasets.disable_progress_bars()
-    n_val = max(1, round(preset.val_fraction * n_episodes))
-    n_train = max(1, round(model.fraction * (n_episodes - n_val)))
-    train_set = LeRobotDataset("local/fetch_push", root=data_root, episodes=list(range(n_train)))
-    val_set = LeRobotDataset("local/fetch_push", root=data_root, episodes=list(range(n_episodes - n_val, n_episodes)))
-    tmp = out.with_name(out.name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    train_in_memory(config_for(model), train_set, 0, preset.batch_size, model.seed, tmp, False, val_set,
-                    preset.plateau)  # fmt: skip
-    shutil.rmtree(out, ignore_errors=True)
-    tmp.rename(out)  # atomic: only finished models count
-    return ckpt
-
-
-def variant(ckpt: Path, execution: Settings, out: Path) -> Path:
-    """A checkpoint folder with the same weights and processors and execution overrides in config.json."""
-    if not execution:
-        return ckpt
-    out.mkdir(parents=True, exist_ok=True)
-    for f in ckpt.iterdir():
-        if f.name != "config.json" and not (out / f.name).exists():
-            os.symlink(f.resolve(), out / f.name)
-    config = json.loads((ckpt / "config.json").read_text())
-    config.update(dict(execution))
-    (out / "config.json").write_text(json.dumps(config, indent=2))
-    return out
-
-
-def evaluate_arm(paths: list[Path], names: list[str], preset: StudyPreset, seed: int, n_episodes: int,
-                 reference: Path, expert: bool, out: Path) -> dict[str, Any]:  # fmt: skip
-    """Robustness of one arm's models (or the expert) on one episode-seed set, cached in `out`."""
-    if out.is_file():
-        return json.loads(out.read_text())
-    torch.set_num_threads(1)
-    result = evaluate_robustness(
-        paths, FetchPushEnvConfig(render_mode=None), list(preset.noise_scales), policy_names=names or None,
-        n_episodes=n_episodes, seed=seed, batch_size=10, device="cpu", progress=False,
-        reference_stats=reference, include_expert=expert,
-    )  # fmt: skip
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".tmp")
-    tmp.write_text(json.dumps(result))
-    tmp.rename(out)
-    return result
-
-
-def _pool(preset: StudyPreset) -> ProcessPoolExecutor:
-    return ProcessPoolExecutor(max_workers=preset.workers, mp_context=mp.get_context("spawn"))
-
-
-def train_all(models: list[Model], preset: StudyPreset, data: dict[str, tuple[Path, int]], work: Path, desc: str):
-    with _pool(preset) as pool:
-        futures = [pool.submit(train_model, m, preset, *data[m.data], work / "train" / m.name) for m in models]
-        for f in tqdm(as_completed(futures), total=len(futures), desc=desc):
-            f.result()
-
-
-def evaluate_all(arms: list[Arm], preset: StudyPreset, work: Path, seed: int, n_episodes: int, reference: Path,
-                 expert: bool, seeds: tuple[int, ...], desc: str) -> dict[str, dict[str, Any]]:  # fmt: skip
-    """Per arm label: {training seed: robustness result of that model}; plus 'expert' when asked."""
-    jobs = []
-    for arm in arms:
-        for s in seeds:
-            model = Model(arm.model.head, arm.model.data, arm.model.settings, arm.model.fraction, s)
-            ckpt = variant(work / "train" / model.name / "pretrained_model", arm.execution,
-                           work / "variants" / f"{arm.label}_s{s}" / "pretrained_model")  # fmt: skip
-            jobs.append((arm.label, s, [ckpt], [f"{arm.label}_s{s}"], False))
-    if expert:
-        jobs.append(("expert", 0, [], [], True))
-    results: dict[str, dict[str, Any]] = {}
-    with _pool(preset) as pool:
-        futures = {
-            pool.submit(evaluate_arm, paths, names, preset, seed, n_episodes, reference, exp,
-                        work / f"eval_{seed}" / f"{label}_s{s}.json"): (label, s)
-            for label, s, paths, names, exp in jobs
-        }  # fmt: skip
-        for f in tqdm(as_completed(futures), total=len(futures), desc=desc):
-            label, s = futures[f]
-            results.setdefault(label, {})[s] = f.result()
-    return results
 
 
 def outcomes(results: dict[int, dict[str, Any]]) -> dict[str, Any]:
@@ -292,20 +154,18 @@ def main_arms(
     return pairs
 
 
-def run_study(preset_name: str, output_dir: Path, work: Path, command: str, preset: StudyPreset | None = None):
+def run_study(preset_name: str, output_dir: Path, work_dir: Path, command: str, preset: StudyPreset | None = None):
     """Everything but the report; writes and returns study.json."""
     preset = preset or PRESETS[preset_name]
     start = time.time()
-    data = {
-        name: (root, collect(root, preset.n_demos, noise))
-        for name, root, noise in (("clean", work / "data" / "clean", 0.0),
-                                  ("dart", work / "data" / f"dart{preset.dart_noise}", preset.dart_noise))
-    }  # fmt: skip
+    work = open_cache(work_dir, preset.protocol)
+    data = collect_both(work, preset.protocol)
+    p, w, scales = preset.protocol, preset.workers, preset.noise_scales
     reference = data["clean"][0]  # one noise definition for every arm: the clean demos' std
     candidates = {h: [Arm(Model(h, "dart", canonical(h, s))) for s in configs] for h, configs in preset.tuning.items()}
     tune_arms = [a for arms in candidates.values() for a in arms]
-    train_all([a.model for a in tune_arms], preset, data, work, "tuning: training")
-    tuned_raw = evaluate_all(tune_arms, preset, work, TUNING_SEED, preset.tune_episodes, reference, False, (0,),
+    train_all([a.model for a in tune_arms], p, data, work, w, "tuning: training")
+    tuned_raw = evaluate_all(tune_arms, scales, work, TUNING_SEED, preset.tune_episodes, reference, False, (0,), w,
                              "tuning: robustness")  # fmt: skip
     tuned = {label: outcomes(r) for label, r in tuned_raw.items()}
     chosen = tuning_choice(tuned, candidates, preset.noise_scales)
@@ -314,8 +174,8 @@ def run_study(preset_name: str, output_dir: Path, work: Path, command: str, pres
     base = {h: Arm(Model(h, "dart", settings[h])) for h in settings}
     exec_candidates = {h: [base[h], *[Arm(base[h].model, ex) for ex in variants]]
                        for h, variants in execution_variants(preset).items()}  # fmt: skip
-    exec_raw = evaluate_all([a for arms in exec_candidates.values() for a in arms[1:]], preset, work, TUNING_SEED,
-                            preset.tune_episodes, reference, False, (0,), "tuning: execution")  # fmt: skip
+    exec_raw = evaluate_all([a for arms in exec_candidates.values() for a in arms[1:]], scales, work, TUNING_SEED,
+                            preset.tune_episodes, reference, False, (0,), w, "tuning: execution")  # fmt: skip
     tuned.update({label: outcomes(r) for label, r in exec_raw.items()})
     chosen_execution = tuning_choice(tuned, exec_candidates, preset.noise_scales)
     execution = {h: tuple(tuple(kv) for kv in c["execution"]) for h, c in chosen_execution.items()}
@@ -326,16 +186,15 @@ def run_study(preset_name: str, output_dir: Path, work: Path, command: str, pres
     n_clean = len(preset.seeds) if preset.clean_seeds is None else preset.clean_seeds
     for i, seed in enumerate(preset.seeds):
         seed_arms = [a for a in arms if (i == 0 or not a.first_seed_only) and (i < n_clean or a.model.data != "clean")]
-        batch = [Model(a.model.head, a.model.data, a.model.settings, a.model.fraction, seed)
-                 for a in {a.model.label: a for a in seed_arms}.values()]  # fmt: skip
-        train_all(batch, preset, data, work, f"main: training seed {seed}")
+        batch = [a.model.with_seed(seed) for a in {a.model.label: a for a in seed_arms}.values()]
+        train_all(batch, p, data, work, w, f"main: training seed {seed}")
         models += batch
-        evaluated = evaluate_all(seed_arms, preset, work, STUDY_EVAL_SEED, preset.eval_episodes, reference,
-                                 seed == preset.seeds[0], (seed,), f"main: robustness seed {seed}")  # fmt: skip
+        evaluated = evaluate_all(seed_arms, scales, work, STUDY_EVAL_SEED, preset.eval_episodes, reference,
+                                 seed == preset.seeds[0], (seed,), w, f"main: robustness seed {seed}")  # fmt: skip
         for label, per_seed in evaluated.items():
             main_raw.setdefault(label, {}).update(per_seed)
     result = {
-        "preset": preset_name, "preset_config": asdict(preset), "command": command, "commit": _commit(),
+        "preset": preset_name, "preset_config": asdict(preset), "command": command, "commit": commit(),
         "machine": machine_info(), "wall_seconds": time.time() - start,
         "noise_scales": list(preset.noise_scales), "n_train_episodes": {k: v[1] for k, v in data.items()},
         "tuning_seed": TUNING_SEED, "eval_seed": STUDY_EVAL_SEED, "tuning": tuned, "chosen": chosen,
@@ -348,10 +207,3 @@ def run_study(preset_name: str, output_dir: Path, work: Path, command: str, pres
     output_dir.mkdir(parents=True, exist_ok=True)
     (output_dir / "study.json").write_text(json.dumps(result, indent=1))
     return result
-
-
-def training_summary(run_dir: Path) -> dict[str, Any]:
-    """Learning curve and plateau of one model, from its training_log.json."""
-    log = json.loads((run_dir / "training_log.json").read_text())
-    curve = [{k: row[k] for k in ("step", "loss", "val_loss", "val_action_mse")} for row in log["log"]]
-    return {**{k: log["settings"][k] for k in ("steps", "plateau_step", "kept_step", "episodes")}, "curve": curve}

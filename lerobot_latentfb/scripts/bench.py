@@ -17,8 +17,9 @@ from pathlib import Path
 import draccus
 
 from lerobot_latentfb.errors import LatentFBError
-from lerobot_latentfb.evaluation.fetchpush_bench import PRESETS, run_benchmark, shell_command
+from lerobot_latentfb.evaluation.fetchpush_bench import PRESETS, run_benchmark
 from lerobot_latentfb.evaluation.fetchpush_report import write_results
+from lerobot_latentfb.evaluation.pipeline import shell_command
 from lerobot_latentfb.evaluation.study import PRESETS as STUDY_PRESETS
 from lerobot_latentfb.evaluation.study import run_study
 from lerobot_latentfb.evaluation.study_report import write_study
@@ -50,7 +51,7 @@ def main(argv: list[str] | None = None) -> None:
         result = json.loads((output_dir / saved).read_text())
         result["report_command"] = shell_command()
     else:
-        result = pipeline(cfg.preset, output_dir, cfg.work_dir / cfg.preset, shell_command())
+        result = pipeline(cfg.preset, output_dir, cfg.work_dir, shell_command())
     path = writer(result, output_dir)
     print(path.read_text())
     print(f"report: {path}\nplots: {sorted(str(p) for p in output_dir.glob('*.png'))}")

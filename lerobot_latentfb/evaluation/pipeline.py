@@ -1,0 +1,265 @@
+"""The FetchPush benchmarks' one collect → train → evaluate pipeline, shared by every preset (demo, quick, full,
+study).
+
+Everything lives in one cache root per *protocol* (demo count, DART noise, held-out split, batch, plateau
+criterion): datasets, trained models, execution variants and evaluations, each written atomically and reused on
+rerun. A killed run resumes without redoing finished work, a half-written file never counts, and presets with the
+same protocol (quick and study) share their models instead of training them twice.
+"""
+
+import json
+import multiprocessing as mp
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import datasets
+import torch
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from tqdm import tqdm
+
+from lerobot_latentfb.configuration_latentfb import EXECUTION_KEYS, HEAD_DEFAULTS, LatentFBConfig
+from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
+from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
+from lerobot_latentfb.errors import LatentFBError
+from lerobot_latentfb.evaluation.robustness import evaluate_robustness
+from lerobot_latentfb.training import Plateau, train_in_memory
+
+Settings = tuple[tuple[str, Any], ...]  # LatentFBConfig overrides, hashable
+
+# The point every model label is relative to: the settings of the study's starting point (the pre-study
+# defaults, lr of the earlier quick preset). Pinned here, so a label names the same model whatever the shipped
+# defaults (HEAD_DEFAULTS) become.
+BASE = {"optimizer_lr": 1e-3, "n_skills": 20, "hidden_dims": (256, 256), "recon_weight": 1.0, "kl_z_weight": 1.0,
+        "sample_latent": False, "sample_action": False, "skill_persistence": 0.0}  # fmt: skip
+# latentfb's starting point: the ELBO weights of the earlier benchmark (recon 0.1, KL(z) 0.1), named options.
+HEAD_BASE = {"latentfb": {"recon_weight": 0.1, "kl_z_weight": 0.1}}
+
+
+def _text(value: Any) -> str:
+    """A setting's value as a folder-name-safe string: (512, 512) → 512x512."""
+    return "x".join(map(str, value)) if isinstance(value, tuple | list) else str(value)
+
+
+def canonical(head: str, settings: dict[str, Any]) -> Settings:
+    """Overrides in a fixed order, without those equal to the head's starting point (one label per config)."""
+    base = {**BASE, **HEAD_BASE.get(head, {})}
+    norm = {k: tuple(v) if isinstance(v, list) else v for k, v in settings.items()}
+    return tuple(sorted((k, v) for k, v in norm.items() if base.get(k, object()) != v))
+
+
+@dataclass(frozen=True)
+class Model:
+    """One trained model: head, data ('clean' | 'dart'), config overrides, data fraction, training seed."""
+
+    head: str
+    data: str
+    settings: Settings = ()
+    fraction: float = 1.0
+    seed: int = 0
+
+    @property
+    def label(self) -> str:
+        """The arm this model belongs to (every field but the seed)."""
+        extra = "".join(f"_{k}={_text(v)}" for k, v in self.settings)
+        frac = "" if self.fraction == 1.0 else f"_f{int(100 * self.fraction)}"
+        return f"{self.head}_{self.data}{frac}{extra}"
+
+    @property
+    def name(self) -> str:
+        return f"{self.label}_s{self.seed}"
+
+    def with_seed(self, seed: int) -> "Model":
+        return Model(self.head, self.data, self.settings, self.fraction, seed)
+
+
+@dataclass(frozen=True)
+class Arm:
+    """What is evaluated: the models of one label, optionally with execution overrides (no retraining)."""
+
+    model: Model  # its seed is ignored: every training seed asked for is evaluated
+    execution: Settings = ()
+    first_seed_only: bool = False  # trained and evaluated with the first training seed only (time budget)
+
+    @property
+    def label(self) -> str:
+        return self.model.label + "".join(f"+{k}={_text(v)}" for k, v in self.execution)
+
+
+def shipped(head: str, data: str = "dart", fraction: float = 1.0, **settings: Any) -> Arm:
+    """The arm of a head at its shipped defaults (HEAD_DEFAULTS, chosen by the study), plus `settings`."""
+    resolved = {**HEAD_DEFAULTS[head], **settings}
+    train = {k: v for k, v in resolved.items() if k not in EXECUTION_KEYS}
+    execution = {k: v for k, v in resolved.items() if k in EXECUTION_KEYS}
+    return Arm(Model(head, data, canonical(head, train), fraction), canonical(head, execution))
+
+
+def config_for(model: Model) -> LatentFBConfig:
+    settings = {**BASE, **HEAD_BASE.get(model.head, {}), **dict(model.settings)}
+    return LatentFBConfig(head=model.head, device="cpu", push_to_hub=False, **settings)
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """What makes two trained models comparable, and so what one cache root holds."""
+
+    n_demos: int  # expert episodes attempted per dataset (seeds 0 … n_demos − 1); failures are dropped
+    dart_noise: float  # DART execution-noise std of the 'dart' dataset (env action units)
+    val_fraction: float  # last episodes of each dataset held out for the plateau criterion
+    batch_size: int
+    plateau: Plateau
+
+    @property
+    def id(self) -> str:
+        return f"n{self.n_demos}_dart{self.dart_noise}"
+
+
+def open_cache(work_dir: Path, protocol: Protocol) -> Path:
+    """The cache root of `protocol` under `work_dir`; refuses a root made under another protocol."""
+    root = work_dir / protocol.id
+    root.mkdir(parents=True, exist_ok=True)
+    saved, wanted = root / "protocol.json", json.loads(json.dumps(asdict(protocol)))
+    if not saved.is_file():
+        saved.write_text(json.dumps(wanted, indent=1))
+    elif json.loads(saved.read_text()) != wanted:
+        raise LatentFBError(str(saved), f"protocol {wanted}", json.loads(saved.read_text()),
+                            "pass another --work_dir, or delete that folder to retrain")  # fmt: skip
+    return root
+
+
+def collect(root: Path, n_demos: int, execution_noise: float = 0.0) -> int:
+    """Expert demos (seeds 0 … n_demos − 1; DART when `execution_noise` > 0) into `root`, kept if it exists;
+    returns the number of (successful) episodes. Written atomically: a half-written dataset never counts."""
+    if not (root / "meta" / "info.json").is_file():
+        datasets.disable_progress_bars()  # HF datasets prints one "Map" bar per saved episode
+        env_cfg = FetchPushEnvConfig()
+        episodes = collect_episodes(env_cfg, n_demos, seed=0, execution_noise=execution_noise)
+        tmp = root.with_name(root.name + ".tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
+        write_dataset([e for e in episodes if e.success], env_cfg, "local/fetch_push", tmp)
+        tmp.rename(root)
+    return json.loads((root / "meta" / "info.json").read_text())["total_episodes"]
+
+
+def collect_both(root: Path, protocol: Protocol) -> dict[str, tuple[Path, int]]:
+    """The clean and the DART dataset of a protocol: name → (root, number of episodes kept)."""
+    data = root / "data"
+    return {
+        name: (path, collect(path, protocol.n_demos, noise))
+        for name, path, noise in (("clean", data / "clean", 0.0),
+                                  ("dart", data / f"dart{protocol.dart_noise}", protocol.dart_noise))
+    }  # fmt: skip
+
+
+def train_model(model: Model, protocol: Protocol, data_root: Path, n_episodes: int, out: Path) -> Path:
+    """Train one model to its held-out plateau in a worker (skipped when its checkpoint exists)."""
+    ckpt = out / "pretrained_model"
+    if (ckpt / "model.safetensors").is_file():
+        return ckpt
+    torch.set_num_threads(1)
+    datasets.disable_progress_bars()
+    n_val = max(1, round(protocol.val_fraction * n_episodes))
+    n_train = max(1, round(model.fraction * (n_episodes - n_val)))
+    train_set = LeRobotDataset("local/fetch_push", root=data_root, episodes=list(range(n_train)))
+    val_set = LeRobotDataset("local/fetch_push", root=data_root, episodes=list(range(n_episodes - n_val, n_episodes)))
+    tmp = out.with_name(out.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    train_in_memory(config_for(model), train_set, 0, protocol.batch_size, model.seed, tmp, False, val_set,
+                    protocol.plateau)  # fmt: skip
+    shutil.rmtree(out, ignore_errors=True)
+    tmp.rename(out)  # atomic: only finished models count
+    return ckpt
+
+
+def variant(ckpt: Path, execution: Settings, out: Path) -> Path:
+    """A checkpoint folder with the same weights and processors and execution overrides in config.json."""
+    if not execution:
+        return ckpt
+    out.mkdir(parents=True, exist_ok=True)
+    for f in ckpt.iterdir():
+        if f.name != "config.json" and not (out / f.name).exists():
+            os.symlink(f.resolve(), out / f.name)
+    config = json.loads((ckpt / "config.json").read_text())
+    config.update({k: list(v) if isinstance(v, tuple) else v for k, v in execution})
+    (out / "config.json").write_text(json.dumps(config, indent=2))
+    return out
+
+
+def evaluate_arm(paths: list[Path], names: list[str], scales: tuple[float, ...], seed: int, n_episodes: int,
+                 reference: Path, expert: bool, out: Path) -> dict[str, Any]:  # fmt: skip
+    """Robustness of one arm's models (or the expert) on one episode-seed set, cached in `out`."""
+    if out.is_file():
+        return json.loads(out.read_text())
+    torch.set_num_threads(1)
+    result = evaluate_robustness(
+        paths, FetchPushEnvConfig(render_mode=None), list(scales), policy_names=names or None,
+        n_episodes=n_episodes, seed=seed, batch_size=10, device="cpu", progress=False,
+        reference_stats=reference, include_expert=expert,
+    )  # fmt: skip
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".tmp")
+    tmp.write_text(json.dumps(result))
+    tmp.rename(out)
+    return result
+
+
+def _pool(workers: int) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+
+
+def train_all(models: list[Model], protocol: Protocol, data: dict[str, tuple[Path, int]], root: Path,
+              workers: int, desc: str) -> None:  # fmt: skip
+    with _pool(workers) as pool:
+        futures = [pool.submit(train_model, m, protocol, *data[m.data], root / "train" / m.name) for m in models]
+        for f in tqdm(as_completed(futures), total=len(futures), desc=desc):
+            f.result()
+
+
+def evaluate_all(arms: list[Arm], scales: tuple[float, ...], root: Path, seed: int, n_episodes: int,
+                 reference: Path, expert: bool, seeds: tuple[int, ...], workers: int,
+                 desc: str) -> dict[str, dict[int, dict[str, Any]]]:  # fmt: skip
+    """Per arm label: {training seed: robustness result of that model}; plus 'expert' when asked. Cached per
+    (episode seeds, episode count, σ grid): the reference std is the root's clean data, one per root."""
+    jobs = []
+    for arm in arms:
+        for s in seeds:
+            model = arm.model.with_seed(s)
+            ckpt = variant(root / "train" / model.name / "pretrained_model", arm.execution,
+                           root / "variants" / f"{arm.label}_s{s}" / "pretrained_model")  # fmt: skip
+            jobs.append((arm.label, s, [ckpt], [f"{arm.label}_s{s}"], False))
+    if expert:
+        jobs.append(("expert", 0, [], [], True))
+    cache = root / "eval" / f"{seed}_{n_episodes}x{'-'.join(map(str, scales))}"
+    results: dict[str, dict[int, dict[str, Any]]] = {}
+    with _pool(workers) as pool:
+        futures = {
+            pool.submit(evaluate_arm, paths, names, scales, seed, n_episodes, reference, exp,
+                        cache / f"{label}_s{s}.json"): (label, s)
+            for label, s, paths, names, exp in jobs
+        }  # fmt: skip
+        for f in tqdm(as_completed(futures), total=len(futures), desc=desc):
+            label, s = futures[f]
+            results.setdefault(label, {})[s] = f.result()
+    return results
+
+
+def training_summary(run_dir: Path) -> dict[str, Any]:
+    """Learning curve and plateau of one model, from its training_log.json."""
+    log = json.loads((run_dir / "training_log.json").read_text())
+    curve = [{k: row[k] for k in ("step", "loss", "val_loss", "val_action_mse")} for row in log["log"]]
+    return {**{k: log["settings"][k] for k in ("steps", "plateau_step", "kept_step", "episodes")}, "curve": curve}
+
+
+def commit() -> str:
+    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    return out.stdout.strip() or "unknown"
+
+
+def shell_command() -> str:
+    return shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]])
