@@ -70,6 +70,9 @@ class LatentFBPolicy(PreTrainedPolicy):
     def _check_batch(self, batch: dict[str, Tensor], need_action: bool, history: bool = False) -> None:
         """Every expected key is there, batched (B, D) — or (B, T, D) for a training history — with the
         configured dimension."""
+        if not isinstance(batch, dict):
+            raise LatentFBError("batch", "a dict of feature name → tensor", type(batch).__name__,
+                                "pass e.g. {'observation.state': tensor of shape (B, D)}")  # fmt: skip
         expected = {k: self.config.input_features[k].shape[0] for k in self.config.state_keys}
         if need_action:
             expected[ACTION] = self.config.action_dim
@@ -83,16 +86,23 @@ class LatentFBPolicy(PreTrainedPolicy):
                 )
             value = batch[key]
             steps = self.config.n_obs_steps if history and key != ACTION else None
-            shape_ok = isinstance(value, Tensor) and value.shape[-1] == dim
+            shape_ok = isinstance(value, Tensor) and value.ndim >= 2 and value.shape[-1] == dim
             shape_ok = shape_ok and (value.shape[1:-1] == (steps,) if steps else value.ndim == 2)
+            shape_ok = shape_ok and value.shape[0] >= 1
             if not shape_ok:
                 found = f"shape {tuple(value.shape)}" if isinstance(value, Tensor) else type(value).__name__
                 raise LatentFBError(
                     key,
                     f"a tensor of shape (B, {steps}, {dim})" if steps else f"a tensor of shape (B, {dim})",
                     found,
-                    "pass batched, flattened features of the dimension the policy was built for",
+                    "pass batched (B ≥ 1), flattened features of the dimension the policy was built for",
                 )
+            if value.dtype != torch.float32:  # LeRobot's processors give float32; a cast here would hide a bug
+                raise LatentFBError(key, "dtype torch.float32", str(value.dtype), "convert with tensor.float()")
+        sizes = {key: batch[key].shape[0] for key in expected}
+        if len(set(sizes.values())) > 1:
+            raise LatentFBError("batch", "one batch size B for every feature", f"sizes {sizes}",
+                                "stack the same frames for every key")  # fmt: skip
 
     def _check_finite(self, batch: dict[str, Tensor], obs: Tensor) -> None:
         """One check on the concatenated observation (the hot path); the key is found only on failure."""
@@ -184,11 +194,14 @@ class LatentFBPolicy(PreTrainedPolicy):
                 repr(self.config.head),
                 "train a skill head to inspect skills",
             )
-        use_actions = use_actions and ACTION in batch
+        use_actions = use_actions and isinstance(batch, dict) and ACTION in batch
         self._check_batch(batch, need_action=use_actions, history=self.config.n_obs_steps > 1)
         obs, h = self.model.features(batch)
         self._check_finite(batch, obs)
         action = batch[ACTION] if use_actions else None
+        if action is not None and not torch.isfinite(action).all():
+            raise LatentFBError(ACTION, "finite values", f"{(~torch.isfinite(action)).sum().item()} NaN/inf entries",
+                                "clean the actions, or pass use_actions=False")  # fmt: skip
         return self.model.head.infer(h, action, self.config.sample_latent)
 
     # --- checkpoints --------------------------------------------------------------------------------
@@ -196,8 +209,12 @@ class LatentFBPolicy(PreTrainedPolicy):
     def _load_as_safetensor(cls, model, model_file: str, map_location: str, strict: bool):
         """LeRobot loads with strict=False and only logs mismatches; a mismatch here is an error."""
         expected = {k: tuple(v.shape) for k, v in model.state_dict().items()}
-        with safe_open(model_file, framework="pt") as f:
-            found = {k: tuple(f.get_slice(k).get_shape()) for k in f.keys()}  # noqa: SIM118
+        try:
+            with safe_open(model_file, framework="pt") as f:
+                found = {k: tuple(f.get_slice(k).get_shape()) for k in f.keys()}  # noqa: SIM118
+        except Exception as err:  # safetensors raises its own error types for truncated / corrupted files
+            raise LatentFBError(model_file, "a readable safetensors file", f"{type(err).__name__}: {err}",
+                                "the file is corrupted or truncated: copy it again, or retrain") from None  # fmt: skip
         if found != expected:
             missing = sorted(set(expected) - set(found))
             unexpected = sorted(set(found) - set(expected))

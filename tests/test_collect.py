@@ -36,7 +36,7 @@ def test_collect_writes_a_loadable_dataset(tmp_path, capsys):
 def test_failed_episodes_are_dropped_or_kept(tmp_path, capsys):
     # Two steps are too few for the expert: every episode fails.
     args = ["--env.episode_length=2", "--n_episodes=2", *FAST]
-    with pytest.raises(LatentFBError, match="at least one successful episode"):
+    with pytest.raises(SystemExit, match="error: .*at least one successful episode"):  # one line, no traceback
         main([*args, f"--root={tmp_path / 'dropped'}"])
     assert not (tmp_path / "dropped").exists()
     assert "dropped 2 failed" in capsys.readouterr().out
@@ -46,13 +46,13 @@ def test_failed_episodes_are_dropped_or_kept(tmp_path, capsys):
 
 def test_collect_errors(tmp_path):
     root = f"--root={tmp_path / 'ds'}"
-    with pytest.raises(LatentFBError, match="env.type"):
+    with pytest.raises(SystemExit, match="env.type"):
         main(["--env.type=pusht", root, *FAST])  # a registered env without a scripted expert
-    with pytest.raises(LatentFBError, match="env.task"):
+    with pytest.raises(SystemExit, match="env.task"):
         main(["--env.type=fetch_push", "--env.task=FetchReach-v4", root, *FAST])
-    with pytest.raises(LatentFBError, match="n_episodes"):
+    with pytest.raises(SystemExit, match="n_episodes"):
         main(["--n_episodes=0", root, *FAST])
-    with pytest.raises(LatentFBError, match="does not exist yet"):
+    with pytest.raises(SystemExit, match="does not exist yet"):
         main([f"--root={tmp_path}", *FAST])
     with pytest.raises(LatentFBError, match="at least one episode"):
         write_dataset([], FetchPushEnvConfig(), "local/x", tmp_path / "empty")

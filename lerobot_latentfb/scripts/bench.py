@@ -11,10 +11,9 @@ datasets and checkpoints go to --work_dir and are reused when the command is rer
 """
 
 import json
+import sys
 from dataclasses import dataclass
 from pathlib import Path
-
-import draccus
 
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.fetchpush_bench import PRESETS, run_benchmark
@@ -23,6 +22,7 @@ from lerobot_latentfb.evaluation.pipeline import shell_command
 from lerobot_latentfb.evaluation.study import PRESETS as STUDY_PRESETS
 from lerobot_latentfb.evaluation.study import run_study
 from lerobot_latentfb.evaluation.study_report import write_study
+from lerobot_latentfb.scripts.cli import guarded, parse
 
 
 @dataclass
@@ -35,7 +35,10 @@ class BenchConfig:
 
 
 def main(argv: list[str] | None = None) -> None:
-    cfg = draccus.parse(BenchConfig, args=argv)
+    guarded(lambda: run(parse(BenchConfig, sys.argv[1:] if argv is None else argv)))
+
+
+def run(cfg: BenchConfig) -> None:
     if cfg.benchmark != "fetchpush":
         raise LatentFBError("benchmark", "'fetchpush'", repr(cfg.benchmark), "pass --benchmark=fetchpush")
     if cfg.preset not in {**PRESETS, **STUDY_PRESETS}:

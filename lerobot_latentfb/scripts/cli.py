@@ -26,15 +26,24 @@ def parse[T](config_class: type[T], args: list[str]) -> T:
         raise cause from None
 
 
+def guarded(run: Callable[[], object]) -> None:
+    """Run a command's body; a bad input (LatentFBError) exits with one `error:` line, no traceback."""
+    try:
+        run()
+    except LatentFBError as e:
+        sys.exit(f"error: {e}")
+
+
 def report_main[T](config_class: type[T], run: Callable[[T], dict[str, Path]], argv: list[str] | None) -> None:
     """Parse flags, run, print the markdown report; a bad input exits with one line, no traceback."""
     datasets.disable_progress_bars()
-    try:
+
+    def body() -> None:
         paths = run(parse(config_class, sys.argv[1:] if argv is None else argv))
-    except LatentFBError as e:
-        sys.exit(f"error: {e}")
-    print(paths["md"].read_text())
-    print("wrote " + ", ".join(str(p) for p in paths.values()))
+        print(paths["md"].read_text())
+        print("wrote " + ", ".join(str(p) for p in paths.values()))
+
+    guarded(body)
 
 
 def lerobot_main(run: Callable[[], object]) -> None:
@@ -42,7 +51,4 @@ def lerobot_main(run: Callable[[], object]) -> None:
     env types), run; a bad input exits with one line, no traceback."""
     logging.basicConfig(level=logging.INFO)
     register_third_party_plugins()
-    try:
-        run()
-    except LatentFBError as e:
-        sys.exit(f"error: {e}")
+    guarded(run)

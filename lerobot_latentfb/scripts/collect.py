@@ -21,6 +21,7 @@ from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
 from lerobot_latentfb.datasets.writer import check_new_root
 from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
 from lerobot_latentfb.errors import LatentFBError
+from lerobot_latentfb.scripts.cli import guarded
 from lerobot_latentfb.scripts.cli import parse as parse_config
 
 
@@ -80,7 +81,7 @@ def parse(args: list[str]) -> CollectConfig:
 
 
 def main(argv: list[str] | None = None) -> None:
-    run(parse(sys.argv[1:] if argv is None else argv))
+    guarded(lambda: run(parse(sys.argv[1:] if argv is None else argv)))
 
 
 if __name__ == "__main__":

@@ -15,7 +15,7 @@ from pathlib import Path
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.loading import resolve_checkpoint
 from lerobot_latentfb.hub import push_checkpoint
-from lerobot_latentfb.scripts.cli import parse
+from lerobot_latentfb.scripts.cli import guarded, parse
 
 
 @dataclass
@@ -40,14 +40,14 @@ class PushConfig:
                                 "pass the robustness.json written by latentfb-robustness")  # fmt: skip
 
 
-def main(argv: list[str] | None = None) -> None:
-    try:
-        cfg = parse(PushConfig, sys.argv[1:] if argv is None else argv)
-        ckpt = resolve_checkpoint(cfg.policy.path, "policy.path")
-        repo = push_checkpoint(ckpt, cfg.repo_id, cfg.eval_path, cfg.private)
-    except LatentFBError as e:
-        sys.exit(f"error: {e}")
+def run(cfg: PushConfig) -> None:
+    ckpt = resolve_checkpoint(cfg.policy.path, "policy.path")
+    repo = push_checkpoint(ckpt, cfg.repo_id, cfg.eval_path, cfg.private)
     print(f"pushed {ckpt} to https://huggingface.co/{repo}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    guarded(lambda: run(parse(PushConfig, sys.argv[1:] if argv is None else argv)))
 
 
 if __name__ == "__main__":

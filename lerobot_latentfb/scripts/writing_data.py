@@ -17,7 +17,7 @@ import datasets
 from lerobot_latentfb.datasets.character_trajectories import write_character_dataset
 from lerobot_latentfb.datasets.letters import write_letters_dataset
 from lerobot_latentfb.errors import LatentFBError
-from lerobot_latentfb.scripts.cli import parse
+from lerobot_latentfb.scripts.cli import guarded, parse
 
 SOURCES = ("letters", "uci")
 
@@ -63,10 +63,7 @@ def run(cfg: WritingDataConfig) -> Path:
 
 def main(argv: list[str] | None = None) -> None:
     datasets.disable_progress_bars()  # HF datasets prints one "Map" bar per saved episode
-    try:
-        run(parse(WritingDataConfig, sys.argv[1:] if argv is None else argv))
-    except LatentFBError as e:  # bad input: one clear line, no traceback
-        sys.exit(f"error: {e}")
+    guarded(lambda: run(parse(WritingDataConfig, sys.argv[1:] if argv is None else argv)))
 
 
 if __name__ == "__main__":
