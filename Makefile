@@ -22,8 +22,8 @@ $(BIN)/.installed: pyproject.toml
 
 install: $(BIN)/.installed
 
-test: install
-	$(BIN)/ruff check .
+# The same checks as `make lint`, then the suite: the two cannot drift apart.
+test: lint
 	$(BIN)/python -m pytest -q
 
 test-fast: install

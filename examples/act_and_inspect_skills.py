@@ -1,6 +1,6 @@
 """Load a saved latentfb policy, act on raw observations, and inspect the skills of a batch.
 
-    python examples/act_and_inspect_skills.py --policy outputs/examples/policy --root <dataset> --repo_id <id>
+python examples/act_and_inspect_skills.py --policy outputs/examples/policy --root <dataset> --repo_id <id>
 """
 
 import argparse

@@ -15,9 +15,7 @@ FAST = ["--progress=false"]
 
 def test_collect_writes_a_loadable_dataset(tmp_path, capsys):
     root = tmp_path / "ds"
-    main(
-        ["--env.type=fetch_push", "--n_episodes=3", "--seed=5", f"--root={root}", "--repo_id=local/t", *FAST]
-    )
+    main(["--env.type=fetch_push", "--n_episodes=3", "--seed=5", f"--root={root}", "--repo_id=local/t", *FAST])
     out = capsys.readouterr().out
     assert "expert success: 3/3" in out and "dropped 0" in out
     ds = LeRobotDataset("local/t", root=root)

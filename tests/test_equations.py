@@ -106,9 +106,7 @@ def test_mixture_log_likelihood_matches_mixture_same_family():
     )
     gmm = D.MixtureSameFamily(D.Categorical(logits=logits), D.Independent(D.Normal(means, stds), 1))
     comp_ll = eq.diag_gaussian_log_prob(u.unsqueeze(-2), means, stds)
-    torch.testing.assert_close(
-        eq.mixture_log_likelihood(torch.log_softmax(logits, -1), comp_ll), gmm.log_prob(u)
-    )
+    torch.testing.assert_close(eq.mixture_log_likelihood(torch.log_softmax(logits, -1), comp_ll), gmm.log_prob(u))
 
 
 def test_elbo_terms_match_enumeration_over_skills():

@@ -68,16 +68,30 @@ def test_push_to_hub_without_a_repo_id_fails_at_parse_time():
 
 @pytest.mark.slow
 def test_lerobot_train_without_a_repo_id_stops_before_training(tmp_path):
-    cmd = [str(BIN / "lerobot-train"), "--policy.type=latentfb", "--policy.push_to_hub=true",
-           "--dataset.repo_id=local/x", f"--dataset.root={tmp_path / 'missing'}", f"--output_dir={tmp_path / 'run'}"]
+    cmd = [
+        str(BIN / "lerobot-train"),
+        "--policy.type=latentfb",
+        "--policy.push_to_hub=true",
+        "--dataset.repo_id=local/x",
+        f"--dataset.root={tmp_path / 'missing'}",
+        f"--output_dir={tmp_path / 'run'}",
+    ]
     result = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=300)  # fmt: skip
     assert result.returncode != 0 and "policy.repo_id" in result.stdout + result.stderr
     assert not (tmp_path / "run").exists()  # nothing was trained or written
 
 
 def lerobot_eval(policy_path: Path, out: Path) -> dict:
-    cmd = [str(BIN / "lerobot-eval"), f"--policy.path={policy_path}", "--policy.device=cpu", "--env.type=fetch_push",
-           "--eval.n_episodes=1", "--eval.batch_size=1", "--eval.use_async_envs=false", f"--output_dir={out}"]
+    cmd = [
+        str(BIN / "lerobot-eval"),
+        f"--policy.path={policy_path}",
+        "--policy.device=cpu",
+        "--env.type=fetch_push",
+        "--eval.n_episodes=1",
+        "--eval.batch_size=1",
+        "--eval.use_async_envs=false",
+        f"--output_dir={out}",
+    ]
     result = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=600)  # fmt: skip
     assert result.returncode == 0, result.stderr[-3000:]
     return json.loads((out / "eval_info.json").read_text())

@@ -97,9 +97,7 @@ def test_unseeded_batch_is_an_error():
 
 def test_with_noise_wraps_the_env_processors():
     obs_step, act_step = ObservationNoiseStep({OBS_STATE: STD}, 0.1), ActionNoiseStep({ACTION: STD}, 0.1)
-    pre, post = with_noise(
-        PolicyProcessorPipeline(steps=[]), PolicyProcessorPipeline(steps=[]), obs_step, act_step
-    )
+    pre, post = with_noise(PolicyProcessorPipeline(steps=[]), PolicyProcessorPipeline(steps=[]), obs_step, act_step)
     assert pre.steps[-1] is obs_step and post.steps[0] is act_step
     obs_step.reseed([1])
     act_step.reseed([1])
@@ -162,6 +160,7 @@ def test_noise_is_independent_of_the_env_placement():
     block_offset = states[:, 3:5] - gripper_xy  # uniform(±0.15) draws of the env's reset RNG
     first_draw = observe(ObservationNoiseStep({OBS_STATE: np.ones(28, np.float32)}, 1.0), seeds, 1)[0]
     assert abs(spearman(first_draw[:, 3], block_offset[:, 0])) < 0.2
+
     # Shared draws, not only correlation: the old stream replays the placement exactly (for the seeds
     # whose first draw the env does not reject as too close to the gripper); ours never does.
     def replays(rng_of) -> float:

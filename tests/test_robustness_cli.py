@@ -25,10 +25,11 @@ from safetensors.torch import load_file, save_file
 
 from lerobot_latentfb.envs import FetchPushEnvConfig, make_fetch_push_env
 from lerobot_latentfb.errors import LatentFBError
-from lerobot_latentfb.evaluation import robustness
+from lerobot_latentfb.evaluation import rollouts
 from lerobot_latentfb.evaluation.loading import check_features
 from lerobot_latentfb.evaluation.noise import ObservationNoiseStep
-from lerobot_latentfb.evaluation.robustness import episode_successes, evaluate_robustness, seed_batches
+from lerobot_latentfb.evaluation.robustness import evaluate_robustness
+from lerobot_latentfb.evaluation.rollouts import episode_successes, seed_batches
 
 BIN = Path(sys.executable).parent
 ENV = {**os.environ, "HF_HUB_OFFLINE": "1"}
@@ -66,6 +67,10 @@ def checkpoints(tmp_path_factory) -> dict[str, Path]:
             f"--policy.head={head}",
             "--policy.device=cpu",
             "--policy.push_to_hub=false",
+            # Deterministic execution (the shipped defaults of mdn and latentfb sample): these tests compare
+            # actions across seeding orders; the stochastic case is tests/test_robustness_reference.py's.
+            "--policy.sample_latent=false",
+            "--policy.sample_action=false",
             "--steps=2",
             "--batch_size=8",
             "--num_workers=0",
@@ -129,7 +134,7 @@ def test_cli_writes_json_markdown_and_plot(checkpoints, tmp_path):
 @pytest.mark.slow
 def test_same_episode_seeds_at_every_scale(checkpoints, monkeypatch):
     calls = []
-    real_rollout = robustness.rollout
+    real_rollout = rollouts.rollout
 
     def recording_rollout(**kwargs):
         noise = kwargs["env_preprocessor"].steps[-1]
@@ -137,7 +142,7 @@ def test_same_episode_seeds_at_every_scale(checkpoints, monkeypatch):
         calls.append((noise.scale, list(kwargs["seeds"])))
         return real_rollout(**kwargs)
 
-    monkeypatch.setattr(robustness, "rollout", recording_rollout)
+    monkeypatch.setattr(rollouts, "rollout", recording_rollout)
     scales = [0.0, 0.1, 0.3]
     result = evaluate_robustness(
         [checkpoints["latentfb"]],
@@ -185,13 +190,11 @@ def test_control_arm_is_exactly_lerobot_eval(checkpoints, monkeypatch):
         env.close()
 
     def ours(scale: float):
-        return lambda: evaluate_robustness(
-            [ckpt], env_cfg, [scale], n_episodes=4, batch_size=2, progress=False
-        )
+        return lambda: evaluate_robustness([ckpt], env_cfg, [scale], n_episodes=4, batch_size=2, progress=False)
 
     reference = actions_of(monkeypatch, lerobot_eval, lerobot_eval_run)
-    control = actions_of(monkeypatch, robustness, ours(0.0))
-    noisy = actions_of(monkeypatch, robustness, ours(0.2))
+    control = actions_of(monkeypatch, rollouts, ours(0.0))
+    noisy = actions_of(monkeypatch, rollouts, ours(0.2))
     assert len(reference) == len(control) == 2
     assert all(torch.equal(a, b) for a, b in zip(reference, control, strict=True))
     assert not any(torch.allclose(a, b) for a, b in zip(reference, noisy, strict=True))

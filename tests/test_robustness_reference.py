@@ -24,7 +24,7 @@ from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
 from lerobot_latentfb.envs import FetchPushEnvConfig
 from lerobot_latentfb.envs.writing import WritingEnvConfig
 from lerobot_latentfb.errors import LatentFBError
-from lerobot_latentfb.evaluation import robustness
+from lerobot_latentfb.evaluation import rollouts
 from lerobot_latentfb.evaluation.noise import ActionNoiseStep, ObservationNoiseStep, load_normalizer_stats
 from lerobot_latentfb.evaluation.report import markdown
 from lerobot_latentfb.evaluation.robustness import EXPERT_NAME, env_token_keys, evaluate_robustness
@@ -111,7 +111,7 @@ def test_control_arm_reproduces_eval_main_for_a_stochastic_policy(push, tmp_path
         env.close()
 
     _, reference = recorded(monkeypatch, lerobot_eval, run_eval_main)
-    result, control = recorded(monkeypatch, robustness, ours)
+    result, control = recorded(monkeypatch, rollouts, ours)
     _, old_order = recorded(monkeypatch, lerobot_eval, seeded_after_building)
     assert [c["seeds"] for c in reference] == [c["seeds"] for c in control] == [[1000, 1001], [1002, 1003]]
     for key in (ACTION, "reward", "success", "done"):
@@ -140,7 +140,7 @@ def test_every_policy_gets_the_reference_noise_std(push, monkeypatch):
             paths, env_cfg, [0.0, 0.2], n_episodes=2, batch_size=2, progress=False, **kwargs
         )
 
-    result, calls = recorded(monkeypatch, robustness, run([a, b], policy_names=["a", "b"], plant_noise_scale=0.1))
+    result, calls = recorded(monkeypatch, rollouts, run([a, b], policy_names=["a", "b"], plant_noise_scale=0.1))
     assert len(calls) == 4 and {id(c["policy"]) for c in calls[2:]}.isdisjoint({id(c["policy"]) for c in calls[:2]})
     assert all(np.array_equal(c["obs_stds"][OBS_STATE], own_a) for c in calls)
     own_action_a = load_normalizer_stats(a)[ACTION]["std"]
@@ -152,7 +152,7 @@ def test_every_policy_gets_the_reference_noise_std(push, monkeypatch):
     assert f"Noise std reference (every row): checkpoint `{a}`" in markdown(result)
 
     dataset_std = LeRobotDataset("local/push", root=push["data_b"]).meta.stats[OBS_STATE]["std"]
-    result, calls = recorded(monkeypatch, robustness, run([a], reference_stats=push["data_b"]))
+    result, calls = recorded(monkeypatch, rollouts, run([a], reference_stats=push["data_b"]))
     assert all(np.allclose(c["obs_stds"][OBS_STATE], dataset_std) for c in calls)
     assert result["noise_reference"]["source"] == str(push["data_b"])
     assert result["noise_reference"]["kind"] == "dataset"
@@ -187,12 +187,12 @@ def test_task_tokens_are_not_noised_unless_named(letters_policy, monkeypatch):
             [letters_policy], env_cfg, [0.0, 0.3], n_episodes=2, batch_size=2, progress=False, **kwargs
         )
 
-    result, calls = recorded(monkeypatch, robustness, run())
+    result, calls = recorded(monkeypatch, rollouts, run())
     assert result["token_keys"] == [OBS_ENV_STATE]
     assert result["policies"]["run"]["noise_keys"] == [OBS_STATE]
     assert all(set(c["obs_stds"]) == {OBS_STATE} for c in calls)
     # Named explicitly, the token is noised; its dimensions of letters absent from the data have std 0.
-    result, calls = recorded(monkeypatch, robustness, run(noise_keys=[OBS_STATE, OBS_ENV_STATE]))
+    result, calls = recorded(monkeypatch, rollouts, run(noise_keys=[OBS_STATE, OBS_ENV_STATE]))
     assert result["policies"]["run"]["noise_keys"] == [OBS_ENV_STATE, OBS_STATE]
     absent = [i for i, letter in enumerate(letters.LETTERS) if letter not in "ao"]
     assert result["noise_reference"]["unperturbed_dims"] == {OBS_ENV_STATE: absent, OBS_STATE: []}
@@ -209,7 +209,7 @@ def test_expert_row_under_the_same_noise(push, monkeypatch):
             include_expert=True, progress=False,
         )  # fmt: skip
 
-    result, calls = recorded(monkeypatch, robustness, run)
+    result, calls = recorded(monkeypatch, rollouts, run)
     expert = result["policies"][EXPERT_NAME]
     assert list(result["policies"]) == ["mdn_b", EXPERT_NAME]
     assert expert["type"] == "scripted_expert" and expert["path"] is None and expert["noise_keys"] == [OBS_STATE]

@@ -21,9 +21,7 @@ def episode_arrays(dataset: LeRobotDataset, key: str) -> list[np.ndarray]:
 
 def check_consistent(dataset: LeRobotDataset) -> None:
     """Within each episode the state moves by the recorded action: x_{t+1} = x_t + u_t."""
-    per_episode = zip(
-        episode_arrays(dataset, "observation.state"), episode_arrays(dataset, "action"), strict=True
-    )
+    per_episode = zip(episode_arrays(dataset, "observation.state"), episode_arrays(dataset, "action"), strict=True)
     for states, actions in per_episode:
         np.testing.assert_allclose(states[1:], states[:-1] + actions[:-1], atol=1e-5)
 

@@ -29,7 +29,6 @@ import torch
 from lerobot.configs import PreTrainedConfig
 from lerobot.envs import close_envs, make_env, make_env_pre_post_processors
 from lerobot.envs.configs import EnvConfig
-from lerobot.scripts.lerobot_eval import rollout
 from lerobot.utils.constants import ACTION
 from lerobot.utils.random_utils import set_seed
 from tqdm import tqdm
@@ -44,17 +43,9 @@ from lerobot_latentfb.evaluation.noise import (
     ObservationNoiseStep,
     load_normalizer_stats,
     validate_scale,
-    with_noise,
 )
-from lerobot_latentfb.evaluation.robustness import (
-    _autocast,
-    _check_inputs,
-    _default_name,
-    _prepare,
-    episode_successes,
-    machine_info,
-    seed_batches,
-)
+from lerobot_latentfb.evaluation.robustness import machine_info, prepare_checkpoint
+from lerobot_latentfb.evaluation.rollouts import check_inputs, default_name, episode_successes, play, seed_batches
 from lerobot_latentfb.evaluation.skill_stats import skills_used
 from lerobot_latentfb.evaluation.stability import frechet_per_step
 
@@ -140,25 +131,12 @@ def run_arm(
     batches: list[tuple[list[int], int]],
     seed: int,
 ) -> ArmRollouts:
-    """All episode seeds of one arm, as `robustness._run_arm`, recording latents, skills and actions."""
-    env_pre, env_post = with_noise(*env_processors, obs_noise, action_noise)
+    """All episode seeds of one arm on the shared harness (`rollouts.play`), recording latents, skills, actions."""
     set_seed(seed)  # policy-internal sampling is matched across arms too
     arm = ArmRollouts()
-    for seeds, n_real in batches:
-        obs_noise.reseed(seeds)  # reseeded with the very seeds rollout() resets the sub-envs with
-        action_noise.reseed(seeds)
-        recorder = LatentRecorder()
-        data = rollout(
-            env=vec_env,
-            policy=loaded.policy,
-            env_preprocessor=env_pre,
-            env_postprocessor=env_post,
-            preprocessor=loaded.preprocessor,
-            postprocessor=loaded.postprocessor,
-            seeds=seeds,
-            predicted_latents_callback=recorder,
-            return_observations=True,
-        )
+    processors = (loaded.preprocessor, loaded.postprocessor)
+    for data, n_real, recorder in play(loaded.policy, processors, loaded.config, vec_env, env_processors, obs_noise,
+                                       action_noise, batches, recorder=LatentRecorder):  # fmt: skip
         z, skills = np.stack(recorder.latents, axis=1), np.stack(recorder.skills, axis=1)  # (B, T, ...)
         lengths = (data["done"].int().argmax(dim=1) + 1).tolist()  # steps up to and including the first done
         actions = data[ACTION].numpy()  # what the env executed (after plant noise)
@@ -265,14 +243,14 @@ def evaluate_latent_frechet(
         ("observation", "plant"): `scales`, `frechet` (one curve per scale), `frechet_mean`,
         `frechet_mean_relative` (÷ `demo_latent_variance`), `frechet_final`, `success`,
         `final_displacement`, `skills_used` (per scale, means over episodes)."""
-    names = list(policy_names) if policy_names else [_default_name(p) for p in policy_paths]
-    obs_scales = _check_inputs(names, policy_paths, noise_scales, n_episodes, batch_size)
+    names = list(policy_names) if policy_names else [default_name(p) for p in policy_paths]
+    obs_scales = check_inputs(names, policy_paths, noise_scales, n_episodes, batch_size)
     plant_scales = check_scales(plant_noise_scales, "plant_noise_scales")
     if n_episodes < 2:
         raise LatentFBError("n_episodes", "an integer ≥ 2 (a covariance per time step)", repr(n_episodes), "pass 10")
     # Fail fast on every checkpoint (features, stats, head) and the dataset before the first rollout.
     prepared = [
-        _prepare(name, path, env_cfg, noise_keys, max(plant_scales))
+        prepare_checkpoint(name, path, env_cfg, noise_keys, max(plant_scales))
         for name, path in zip(names, policy_paths, strict=True)
     ]
     for name, ckpt, *_ in prepared:
@@ -311,8 +289,7 @@ def evaluate_latent_frechet(
                     Checkpoint(loaded.path, loaded.policy, loaded.preprocessor), dataset, progress=False
                 )
                 demos, result["dataset"]["demo_task"] = select_demos(demos, demo_task, env_cfg.task)
-                with torch.no_grad(), _autocast(loaded.config):
-                    sweeps = run_sweeps(loaded, env_cfg, vec_env, (obs_stds, action_stds), scales, batches, seed, bar)
+                sweeps = run_sweeps(loaded, env_cfg, vec_env, (obs_stds, action_stds), scales, batches, seed, bar)
                 demo_z = [e.z for e in demos]
                 if hold_demo_end:
                     demo_z = hold_end(demo_z, max(len(z) for arms in sweeps.values() for a in arms for z in a.latents))
@@ -337,9 +314,9 @@ def rollout_episodes(
 ) -> tuple[LoadedPolicy, list[EpisodeLatents]]:
     """Noise-free rollouts of a skill policy in any single-task LeRobot env, as EpisodeLatents (skills =
     the executed argmax of p(δ|z), z = `last_latent`; actions in the policy's normalised units)."""
-    name = _default_name(path)
-    _check_inputs([name], [path], [0.0], n_episodes, batch_size)
-    _, ckpt, _, _ = _prepare(name, path, env_cfg, None, 0.0)
+    name = default_name(path)
+    check_inputs([name], [path], [0.0], n_episodes, batch_size)
+    _, ckpt, _, _ = prepare_checkpoint(name, path, env_cfg, None, 0.0)
     check_latent_policy(name, ckpt)
     stats = load_normalizer_stats(ckpt)[ACTION]
     n_envs = min(batch_size, n_episodes)
@@ -352,8 +329,7 @@ def rollout_episodes(
         processors = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=loaded.config)
         noise = ObservationNoiseStep({}, 0.0), ActionNoiseStep({}, 0.0)
         batches = seed_batches([seed + i for i in range(n_episodes)], n_envs)
-        with torch.no_grad(), _autocast(loaded.config):
-            arm = run_arm(loaded, next(iter(group.values())), processors, *noise, batches, seed)
+        arm = run_arm(loaded, next(iter(group.values())), processors, *noise, batches, seed)
     finally:
         close_envs(envs)
     task = env_cfg.task or env_cfg.type

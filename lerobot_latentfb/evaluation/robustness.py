@@ -17,7 +17,6 @@ import shlex
 import sys
 import time
 from collections.abc import Callable, Sequence
-from contextlib import nullcontext
 from dataclasses import dataclass
 from functools import partial
 from importlib.metadata import version
@@ -31,7 +30,6 @@ from lerobot.envs import close_envs, make_env, make_env_pre_post_processors
 from lerobot.envs.configs import EnvConfig
 from lerobot.envs.utils import env_to_policy_features
 from lerobot.processor import PolicyProcessorPipeline, make_policy_processor_pipelines
-from lerobot.scripts.lerobot_eval import rollout
 from lerobot.utils.constants import ACTION, OBS_STATE
 from lerobot.utils.random_utils import set_seed
 from tqdm import tqdm
@@ -50,34 +48,18 @@ from lerobot_latentfb.evaluation.noise import (
     noise_stds,
     unperturbed_dims,
     validate_scale,
-    with_noise,
 )
+from lerobot_latentfb.evaluation.rollouts import (
+    check_inputs,
+    default_name,
+    episode_successes,
+    play,
+    seed_batches,
+)  # fmt: skip
 from lerobot_latentfb.evaluation.stats import robustness_auc, wilson_interval
 
 EXPERT_NAME = "expert"  # the row of the scripted expert (`include_expert`)
 ARM_SEEDING = "per (row, σ) arm: set_seed(seed), make_env, make_policy, processors, rollouts (eval_main's order)"
-
-
-def episode_successes(success: torch.Tensor, done: torch.Tensor) -> list[bool]:
-    """Per episode: `is_success` at any step up to and including the first done.
-
-    `success` and `done` are rollout()'s (batch, steps) tensors, `done` cumulative. (lerobot-eval's mask
-    also keeps the step after the first done, which belongs to the auto-reset next episode; it makes no
-    difference for fixed-horizon envs.)
-    """
-    first_done = done.int().argmax(dim=1, keepdim=True)
-    up_to_done = torch.arange(done.shape[1]) <= first_done
-    return (success.bool() & up_to_done).any(dim=1).tolist()
-
-
-def seed_batches(episode_seeds: Sequence[int], batch_size: int) -> list[tuple[list[int], int]]:
-    """(seeds, n_real) per vector-env batch; the last batch is padded with the following seeds (discarded)."""
-    batches = []
-    for start in range(0, len(episode_seeds), batch_size):
-        real = list(episode_seeds[start : start + batch_size])
-        pad = [episode_seeds[-1] + 1 + i for i in range(batch_size - len(real))]
-        batches.append((real + pad, len(real)))
-    return batches
 
 
 def machine_info() -> dict[str, Any]:
@@ -92,36 +74,6 @@ def machine_info() -> dict[str, Any]:
         "torch": torch.__version__,
         "lerobot": version("lerobot"),
     }
-
-
-def _default_name(path: str | Path) -> str:
-    """The run folder of a checkpoint path: `out/x/checkpoints/000100/pretrained_model` -> `x`."""
-    skip = {"pretrained_model", "checkpoints", "last"}
-    return [p for p in Path(path).resolve().parts if p not in skip and not p.isdigit()][-1]
-
-
-def _check_inputs(
-    names: Sequence[str], paths: Sequence, scales: Sequence, n_episodes: int, batch_size: int, expert: bool = False
-):
-    if (not paths and not expert) or len(names) != len(paths) or len(set(names)) != len(names):
-        raise LatentFBError(
-            "policy_names",
-            f"{len(paths)} unique names, one per policy path (≥ 1)",
-            repr(list(names)),
-            "pass --policy_names='[a,b]' matching --policy_paths='[...]'",
-        )
-    values = [validate_scale(s, f"noise_scales[{i}]") for i, s in enumerate(scales)]
-    if not values or any(b <= a for a, b in zip(values, values[1:], strict=False)):
-        raise LatentFBError(
-            "noise_scales",
-            "a non-empty, strictly increasing list",
-            repr(list(scales)),
-            "pass --noise_scales='[0,0.05,0.1,0.15,0.2,0.25,0.3]'",
-        )
-    for key, value in (("n_episodes", n_episodes), ("batch_size", batch_size)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise LatentFBError(key, "an integer ≥ 1", repr(value), f"pass --{key}=10")
-    return values
 
 
 def _check_seed(seed: object) -> int:
@@ -165,7 +117,7 @@ def _check_std_shapes(name: str, features: dict[str, PolicyFeature], stds: dict[
             )
 
 
-def _prepare(
+def prepare_checkpoint(
     name: str,
     path: str | Path,
     env_cfg: EnvConfig,
@@ -183,13 +135,6 @@ def _prepare(
     action_stds = noise_stds(ref.stats, [ACTION], ref.source) if plant > 0 else {}
     _check_std_shapes(name, {**cfg.input_features, **cfg.output_features}, {**obs_stds, **action_stds}, ref.source)
     return name, ckpt, obs_stds, action_stds
-
-
-def _autocast(cfg: PreTrainedConfig | None):
-    """Mixed precision exactly when lerobot-eval would use it (`use_amp`); never for the scripted expert."""
-    if cfg is None or not cfg.use_amp:
-        return nullcontext()
-    return torch.autocast(device_type=torch.device(cfg.device).type)
 
 
 class ExpertPolicy(torch.nn.Module):
@@ -308,34 +253,23 @@ def _run_arm(
         actor = row.build()
         env_processors = make_env_pre_post_processors(env_cfg=env_cfg, policy_cfg=actor.config)
         obs_noise, action_noise = ObservationNoiseStep(row.obs_stds, scale), ActionNoiseStep(row.action_stds, plant)
-        env_pre, env_post = with_noise(*env_processors, obs_noise, action_noise)
         tasks = [(suite, task_id) for suite, group in envs.items() for task_id in group]
         if bar.total is None:  # the number of tasks is known once the first arm has built the envs
             bar.total = n_arms * len(tasks) * sum(n for _, n in batches)
             bar.refresh()
         successes: list[bool] = []
         switches: list[int] | None = []
-        with torch.no_grad(), _autocast(actor.config):
-            for suite, task_id in tasks:
-                for seeds, n_real in batches:
-                    obs_noise.reseed(seeds)  # reseeded with the very seeds rollout() resets the sub-envs with
-                    action_noise.reseed(seeds)
-                    data = rollout(
-                        env=envs[suite][task_id],
-                        policy=actor.policy,
-                        env_preprocessor=env_pre,
-                        env_postprocessor=env_post,
-                        preprocessor=actor.preprocessor,
-                        postprocessor=actor.postprocessor,
-                        seeds=seeds,
-                    )
-                    successes += episode_successes(data["success"], data["done"])[:n_real]
-                    # latentfb policies count their skill changes since rollout()'s reset (fixed-horizon envs)
-                    counted = getattr(actor.policy, "skill_switches", None)
-                    switches = (
-                        switches + counted[:n_real].tolist() if switches is not None and counted is not None else None
-                    )
-                    bar.update(n_real)
+        processors = (actor.preprocessor, actor.postprocessor)
+        for suite, task_id in tasks:
+            vec_env = envs[suite][task_id]
+            for data, n_real, _ in play(actor.policy, processors, actor.config, vec_env, env_processors, obs_noise,
+                                        action_noise, batches):  # fmt: skip
+                successes += episode_successes(data["success"], data["done"])[:n_real]
+                # latentfb policies count their skill changes since rollout()'s reset (fixed-horizon envs)
+                counted = getattr(actor.policy, "skill_switches", None)
+                keep = switches is not None and counted is not None
+                switches = switches + counted[:n_real].tolist() if keep else None
+                bar.update(n_real)
     finally:
         close_envs(envs)
     return ArmResult([f"{suite}/{task_id}" for suite, task_id in tasks], successes, actor, switches)
@@ -402,8 +336,8 @@ def evaluate_robustness(
         fractions, `auc` (fraction; None with a single scale), `n_episodes` (per scale, all tasks),
         `episode_success` per scale, `noise_keys`, `path` (None for the expert), `type`.
     """
-    names = list(policy_names) if policy_names else [_default_name(p) for p in policy_paths]
-    scales = _check_inputs(names, policy_paths, noise_scales, n_episodes, batch_size, include_expert)
+    names = list(policy_names) if policy_names else [default_name(p) for p in policy_paths]
+    scales = check_inputs(names, policy_paths, noise_scales, n_episodes, batch_size, include_expert)
     plant = validate_scale(plant_noise_scale, "plant_noise_scale")
     seed = _check_seed(seed)
     if include_expert:
@@ -424,7 +358,7 @@ def evaluate_robustness(
     reference = _reference(reference_stats, resolve_checkpoint(policy_paths[0]) if policy_paths else None)
     rows = []
     for name, path in zip(names, policy_paths, strict=True):
-        _, ckpt, obs_stds, action_stds = _prepare(name, path, env_cfg, noise_keys, plant, reference)
+        _, ckpt, obs_stds, action_stds = prepare_checkpoint(name, path, env_cfg, noise_keys, plant, reference)
         rows.append(Row(name, partial(policy_actor, name, ckpt, env_cfg, device), obs_stds, action_stds, str(ckpt)))
     if include_expert:
         expert_stds = _expert_stds(env_cfg, noise_keys, reference, plant)
