@@ -26,7 +26,8 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot_latentfb import LatentFBConfig
 from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
 from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
-from lerobot_latentfb.evaluation.latents import encode_episodes, load_checkpoint
+from lerobot_latentfb.evaluation.latents import encode_episodes
+from lerobot_latentfb.evaluation.loading import load_policy
 from lerobot_latentfb.evaluation.skill_report import skill_summary
 from lerobot_latentfb.evaluation.stability_report import stability_summary
 from lerobot_latentfb.training import train_in_memory
@@ -71,7 +72,7 @@ def main() -> None:
     held_out = LeRobotDataset("local/fetch_push", root=root, episodes=list(range(n_train, n_total)))
     results = {}
     for name, ckpt in ckpts.items():
-        checkpoint = load_checkpoint(ckpt, device="cpu")
+        checkpoint = load_policy("skills", ckpt, None, "cpu", skills=True)
         episodes = encode_episodes(checkpoint, held_out, source="posterior", progress=False)
         goals, gains = (t.detach().numpy() for t in checkpoint.policy.model.head.goals_and_gains())
         summary = skill_summary(episodes, n_skills=20)

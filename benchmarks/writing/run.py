@@ -27,7 +27,8 @@ from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.datasets import letters
 from lerobot_latentfb.envs.writing import WritingEnvConfig
 from lerobot_latentfb.evaluation.latent_frechet import evaluate_latent_frechet
-from lerobot_latentfb.evaluation.latents import encode_episodes, load_checkpoint
+from lerobot_latentfb.evaluation.latents import encode_episodes
+from lerobot_latentfb.evaluation.loading import load_policy
 from lerobot_latentfb.evaluation.robustness import machine_info
 from lerobot_latentfb.evaluation.skill_stats import usage_by_task
 from lerobot_latentfb.training import train_in_memory
@@ -65,7 +66,7 @@ def train(work: Path, steps: int, n_per_letter: int) -> tuple[LeRobotDataset, di
 
 def skills_per_letter(path: Path, dataset: LeRobotDataset) -> dict[str, int]:
     """Distinct skills of the posterior segmentation q(δ|z,u) over all demos of each letter."""
-    checkpoint = load_checkpoint(path, "cpu")
+    checkpoint = load_policy("writing", path, None, "cpu", skills=True)
     episodes = encode_episodes(checkpoint, dataset, "posterior", progress=False)
     names, usage = usage_by_task([e.skills for e in episodes], [e.task for e in episodes], MODEL["n_skills"])
     return {task: int((row > 0).sum()) for task, row in zip(names, usage, strict=True)}

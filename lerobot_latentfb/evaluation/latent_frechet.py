@@ -33,11 +33,10 @@ from lerobot.utils.constants import ACTION
 from lerobot.utils.random_utils import set_seed
 from tqdm import tqdm
 
-from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.envs.writing import FINAL_WINDOW
 from lerobot_latentfb.errors import LatentFBError
-from lerobot_latentfb.evaluation.latents import Checkpoint, EpisodeLatents, encode_episodes, load_dataset
-from lerobot_latentfb.evaluation.loading import LoadedPolicy, load_policy
+from lerobot_latentfb.evaluation.latents import EpisodeLatents, encode_episodes, load_dataset
+from lerobot_latentfb.evaluation.loading import LoadedPolicy, check_skill_head, load_policy
 from lerobot_latentfb.evaluation.noise import (
     ActionNoiseStep,
     ObservationNoiseStep,
@@ -82,19 +81,6 @@ def check_scales(scales: Sequence[float], key: str) -> list[float]:
     if not values or any(b <= a for a, b in zip(values, values[1:], strict=False)):
         raise LatentFBError(key, "a non-empty, strictly increasing list", repr(list(scales)), f"pass --{key}='[0,0.1]'")
     return values
-
-
-def check_latent_policy(name: str, ckpt: Path) -> None:
-    """Only latentfb skill heads expose a latent state z_t per step (`last_latent`)."""
-    cfg = PreTrainedConfig.from_pretrained(ckpt)
-    if not isinstance(cfg, LatentFBConfig) or not cfg.has_skills:
-        found = f"head {cfg.head!r}" if isinstance(cfg, LatentFBConfig) else f"type {cfg.type!r}"
-        raise LatentFBError(
-            f"policy {name!r}",
-            "a latentfb checkpoint with a latent state (head latentfb, mdn_fb or mdn)",
-            found,
-            "compare the skill heads (MDN, MDN+FB, MDN+FB+SW), as Fig. 6 does",
-        )
 
 
 def select_demos(
@@ -254,7 +240,7 @@ def evaluate_latent_frechet(
         for name, path in zip(names, policy_paths, strict=True)
     ]
     for name, ckpt, *_ in prepared:
-        check_latent_policy(name, ckpt)
+        check_skill_head(PreTrainedConfig.from_pretrained(ckpt), f"policy {name!r}")  # z_t per step: skill heads
     dataset = load_dataset(dataset_repo_id, dataset_root, None)
 
     episode_seeds = [seed + i for i in range(n_episodes)]
@@ -285,9 +271,7 @@ def evaluate_latent_frechet(
             for name, ckpt, obs_stds, action_stds in prepared:
                 start = time.perf_counter()
                 loaded = load_policy(name, ckpt, env_cfg, device)
-                demos = encode_episodes(
-                    Checkpoint(loaded.path, loaded.policy, loaded.preprocessor), dataset, progress=False
-                )
+                demos = encode_episodes(loaded, dataset, progress=False)
                 demos, result["dataset"]["demo_task"] = select_demos(demos, demo_task, env_cfg.task)
                 sweeps = run_sweeps(loaded, env_cfg, vec_env, (obs_stds, action_stds), scales, batches, seed, bar)
                 demo_z = [e.z for e in demos]
@@ -317,7 +301,7 @@ def rollout_episodes(
     name = default_name(path)
     check_inputs([name], [path], [0.0], n_episodes, batch_size)
     _, ckpt, _, _ = prepare_checkpoint(name, path, env_cfg, None, 0.0)
-    check_latent_policy(name, ckpt)
+    check_skill_head(PreTrainedConfig.from_pretrained(ckpt), f"policy {name!r}")  # z_t per step: skill heads
     stats = load_normalizer_stats(ckpt)[ACTION]
     n_envs = min(batch_size, n_episodes)
     envs = make_env(env_cfg, n_envs=n_envs, use_async_envs=False)

@@ -9,27 +9,16 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from lerobot.configs import PreTrainedConfig
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
-from lerobot.policies.factory import make_pre_post_processors
-from lerobot.processor import PolicyProcessorPipeline
 from lerobot.utils.constants import ACTION
 from tqdm import tqdm
 
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.errors import LatentFBError
-from lerobot_latentfb.evaluation.loading import resolve_checkpoint
+from lerobot_latentfb.evaluation.loading import LoadedPolicy
 from lerobot_latentfb.history import history_indices
-from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
 
 SOURCES = ("posterior", "prior")
-
-
-@dataclass
-class Checkpoint:
-    path: Path
-    policy: LatentFBPolicy
-    preprocessor: PolicyProcessorPipeline
 
 
 @dataclass
@@ -50,31 +39,6 @@ def check_source(source: str) -> str:
             "source", f"one of {SOURCES}", repr(source), "pass --source=posterior (demos) or --source=prior"
         )
     return source
-
-
-def load_checkpoint(path: str | Path, device: str | None = None) -> Checkpoint:
-    """A latentfb skill policy (not `bc`) and its saved preprocessor from a `pretrained_model` folder or
-    a lerobot-train output_dir (its last checkpoint)."""
-    resolved = resolve_checkpoint(path, flag="policy.path")
-    config = PreTrainedConfig.from_pretrained(resolved)
-    if not isinstance(config, LatentFBConfig) or not config.has_skills:
-        found = f"head {config.head!r}" if isinstance(config, LatentFBConfig) else f"type {config.type!r}"
-        raise LatentFBError(
-            "policy.path",
-            "a latentfb checkpoint with a skill head (latentfb, mdn_fb, mdn)",
-            found,
-            "skills exist only for skill heads; train with --policy.head=latentfb",
-        )
-    if device is not None:
-        config.device = device
-    policy = LatentFBPolicy.from_pretrained(resolved, config=config)
-    policy.eval()
-    preprocessor, _ = make_pre_post_processors(
-        config,
-        pretrained_path=str(resolved),
-        preprocessor_overrides={"device_processor": {"device": str(config.device)}},
-    )
-    return Checkpoint(resolved, policy, preprocessor)
 
 
 def load_dataset(repo_id: str, root: str | Path | None, episodes: list[int] | None) -> LeRobotDataset:
@@ -101,7 +65,7 @@ def check_features(config: LatentFBConfig, dataset: LeRobotDataset) -> None:
 
 
 def encode_episodes(
-    checkpoint: Checkpoint,
+    checkpoint: LoadedPolicy,
     dataset: LeRobotDataset,
     source: str = "posterior",
     batch_size: int = 1024,

@@ -1,4 +1,5 @@
-"""Load any LeRobot checkpoint through LeRobot's factory, as lerobot-eval does, and check it fits an env."""
+"""The one checkpoint loader: any LeRobot checkpoint through LeRobot's factory, as lerobot-eval does, checked
+against the env it will run in (evaluators) or, for the dataset analyses, against being a skill head."""
 
 from dataclasses import dataclass
 from pathlib import Path
@@ -7,6 +8,7 @@ from lerobot.configs import FeatureType, PolicyFeature, PreTrainedConfig
 from lerobot.envs.configs import EnvConfig
 from lerobot.envs.utils import env_to_policy_features
 from lerobot.policies import PreTrainedPolicy, make_policy, make_pre_post_processors
+from lerobot.policies.factory import get_policy_class
 from lerobot.processor import PolicyProcessorPipeline
 
 from lerobot_latentfb.errors import LatentFBError
@@ -72,16 +74,42 @@ def state_keys(policy_cfg: PreTrainedConfig) -> list[str]:
     return sorted(k for k, ft in policy_cfg.input_features.items() if ft.type in (FeatureType.STATE, FeatureType.ENV))
 
 
-def load_policy(name: str, path: str | Path, env_cfg: EnvConfig, device: str | None = None) -> LoadedPolicy:
-    """Load a checkpoint as lerobot-eval does (config type → class, saved processors), in eval mode."""
-    path = resolve_checkpoint(path)
+def check_skill_head(cfg: PreTrainedConfig, flag: str) -> None:
+    """Skills (z, p(δ|z), q(δ|z,u)) exist for the latentfb skill heads only, not for `bc` or other policies."""
+    from lerobot_latentfb.configuration_latentfb import LatentFBConfig
+
+    if not isinstance(cfg, LatentFBConfig) or not cfg.has_skills:
+        found = f"head {cfg.head!r}" if isinstance(cfg, LatentFBConfig) else f"type {cfg.type!r}"
+        raise LatentFBError(
+            flag,
+            "a latentfb checkpoint with a skill head (latentfb, mdn_fb, mdn)",
+            found,
+            "skills exist only for skill heads; train with --policy.head=latentfb",
+        )
+
+
+def load_policy(
+    name: str, path: str | Path, env_cfg: EnvConfig | None, device: str | None = None, skills: bool = False
+) -> LoadedPolicy:
+    """Load a checkpoint as lerobot-eval does (config type → class, saved processors), in eval mode.
+
+    With `env_cfg`: its features are checked against the env first, and the policy is made by `make_policy`
+    for that env. Without (the dataset analyses): the class `from_pretrained`. `skills`: a skill head only.
+    """
+    flag = "policy.path" if env_cfg is None else "policy_paths"
+    path = resolve_checkpoint(path, flag)
     cfg = PreTrainedConfig.from_pretrained(path)
     cfg.pretrained_path = path
     if device is not None:
         cfg.device = device
-    # Before make_policy, which overwrites output_features with the env's and loads weights non-strictly.
-    check_features(name, cfg, env_cfg)
-    policy = make_policy(cfg=cfg, env_cfg=env_cfg)
+    if skills:
+        check_skill_head(cfg, flag)
+    if env_cfg is not None:
+        # Before make_policy, which overwrites output_features with the env's and loads weights non-strictly.
+        check_features(name, cfg, env_cfg)
+        policy = make_policy(cfg=cfg, env_cfg=env_cfg)
+    else:
+        policy = get_policy_class(cfg.type).from_pretrained(path, config=cfg)
     policy.eval()
     preprocessor, postprocessor = make_pre_post_processors(
         policy_cfg=cfg,

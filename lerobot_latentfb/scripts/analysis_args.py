@@ -11,10 +11,10 @@ from lerobot_latentfb.evaluation.latents import (
     EpisodeLatents,
     check_source,
     encode_episodes,
-    load_checkpoint,
     load_dataset,
     state_names,
 )
+from lerobot_latentfb.evaluation.loading import load_policy
 from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
 
 ROLLOUT = "rollout"
@@ -71,7 +71,7 @@ def load_episodes(args: EpisodeArgs) -> tuple[LatentFBPolicy, list[EpisodeLatent
         names = [f"s{i}" for i in range(policy.config.obs_dim)]
         data = {"env": f"rollouts in {args.env.type} (seeds {args.seed}…{args.seed + args.n_episodes - 1})"}
     else:
-        checkpoint = load_checkpoint(args.policy.path, args.policy.device)
+        checkpoint = load_policy("policy", args.policy.path, None, args.policy.device, skills=True)
         dataset = load_dataset(args.dataset.repo_id, args.dataset.root, args.dataset.episodes)
         episodes = encode_episodes(checkpoint, dataset, args.source, args.batch_size, args.progress)
         policy, path, names = checkpoint.policy, checkpoint.path, state_names(checkpoint.policy.config, dataset)
