@@ -157,26 +157,26 @@ class LatentFBPolicy(PreTrainedPolicy):
         if self.training:  # checked, not forced: Module.eval() walks every submodule on each call
             self.eval()
         self._check_batch(batch, need_action=False)
-        obs = self.model.backbone.observation_vector(batch)
+        model, cfg = self.model, self.config
+        obs = model.backbone.observation_vector(batch)
         self._check_finite(batch, obs)
-        cfg = self.config
         if cfg.n_obs_steps > 1:
             while len(self._obs_queue) < cfg.n_obs_steps - 1:
                 self._obs_queue.append(obs)
             self._obs_queue.append(obs)
             obs = torch.stack(list(self._obs_queue), dim=1)  # (B, T, D)
-        h = self.model.backbone(obs)
+        h = model.backbone(obs)
         if not cfg.has_skills:
-            return self.model.head.act(h)[0]
+            return model.head.act(h)[0]
         previous = self.last_skill
-        action, z, skill = self.model.head.act(
+        action, z, skill = model.head.act(
             h, cfg.sample_latent, cfg.skill_selection, cfg.sample_action, previous, cfg.skill_persistence
         )
-        if previous is not None and len(previous) == len(skill):
-            self.skill_switches = self.skill_switches + (skill != previous)
-        else:
-            self.skill_switches = torch.zeros_like(skill)
-        self.last_latent, self.last_skill = z, skill
+        same_batch = previous is not None and len(previous) == len(skill)
+        switches = self.skill_switches + (skill != previous) if same_batch else torch.zeros_like(skill)
+        # Plain attribute writes: Module.__setattr__ checks parameters, buffers and submodules on every write, a
+        # per-step cost that the control loop pays three times.
+        self.__dict__.update(last_latent=z, last_skill=skill, skill_switches=switches)
         return action
 
     def predict_action_chunk(self, batch: dict[str, Tensor]) -> Tensor:
