@@ -4,6 +4,7 @@ import json
 
 import pytest
 
+from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation import fetchpush_bench as bench
 from lerobot_latentfb.evaluation import study
 from lerobot_latentfb.evaluation.fetchpush_report import write_results
@@ -67,3 +68,24 @@ def test_tiny_benchmark_writes_results_tables_and_plots(tmp_path):
     assert again["runs"] == saved["runs"]
     assert "ΔAUC vs MDN" in md and "[95% CI]" in md  # paired intervals from the per-episode outcomes
     assert (out / "robustness.png").is_file() and (out / "ablation.png").is_file()
+
+
+@pytest.mark.slow
+def test_ray_launcher_gives_the_local_pools_results(tmp_path):
+    """The same tiny grid through Ray tasks (a local Ray cluster) and through the local process pool."""
+    import ray
+
+    tiny = bench.Preset(
+        n_demos=6, skills_grid=(), fractions=(), seeds=(0,), noise_scales=(0.0, 0.3), n_eval_episodes=2,
+        experiments=("demo",), val_fraction=0.25, batch_size=32,
+        plateau=Plateau(eval_every=10, patience=1, min_steps=10, max_steps=20),
+    )  # fmt: skip
+    local = bench.run_benchmark("tiny", tmp_path / "local", tmp_path / "work_local", "pytest", preset=tiny)
+    try:
+        remote = bench.run_benchmark("tiny", tmp_path / "ray", tmp_path / "work_ray", "pytest", tiny, "ray")
+    finally:
+        ray.shutdown()
+    assert (tmp_path / "work_ray").is_dir() and local["runs"] and remote["runs"] == local["runs"]
+    assert remote["expert"] == local["expert"]
+    with pytest.raises(LatentFBError, match="launcher"):
+        bench.run_benchmark("tiny", tmp_path / "x", tmp_path / "work_local", "pytest", tiny, "slurm")

@@ -90,3 +90,25 @@ def test_lerobot_train_with_a_history_encoder(switching_dataset, tmp_path):
     for _ in range(4):
         action = post(policy.select_action(pre({"observation.state": torch.tensor([-0.5, -0.5])})))
     assert action.shape == (1, 2) and len(policy._obs_queue) == 3
+
+
+@pytest.mark.slow
+def test_accelerate_launch_trains_across_two_cpu_processes(switching_dataset, tmp_path):
+    """LeRobot's own multi-process training, `accelerate launch ... lerobot-train`, with this policy: 2 CPU
+    processes (gloo), the checkpoint loads and acts."""
+    accelerate = str(Path(sys.executable).with_name("accelerate"))
+    cmd = [
+        accelerate, "launch", "--cpu", "--num_processes=2", "--num_machines=1", "--mixed_precision=no",
+        "--dynamo_backend=no", LEROBOT_TRAIN, "--policy.type=latentfb", "--policy.device=cpu", "--policy.n_skills=4",
+        "--dataset.repo_id=local/switching", f"--dataset.root={switching_dataset}", f"--output_dir={tmp_path / 'run'}",
+        "--steps=4", "--batch_size=8", "--save_freq=4", "--log_freq=2", "--num_workers=0", "--wandb.enable=false",
+    ]  # fmt: skip
+    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+    result = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "Effective batch size: 8 x 2 = 16" in result.stdout + result.stderr  # two processes really ran
+    ckpt = tmp_path / "run" / "checkpoints" / "last" / "pretrained_model"
+    policy = LatentFBPolicy.from_pretrained(ckpt)
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(ckpt))
+    action = post(policy.select_action(pre({"observation.state": torch.tensor([-0.5, -0.5])})))
+    assert action.shape == (1, 2) and torch.isfinite(action).all()

@@ -127,9 +127,15 @@ def aggregate(runs: list[Run], per_run: dict[str, dict[str, Any]], key) -> dict[
 
 
 def run_benchmark(
-    preset_name: str, output_dir: Path, work_dir: Path, command: str, preset: Preset | None = None
+    preset_name: str,
+    output_dir: Path,
+    work_dir: Path,
+    command: str,
+    preset: Preset | None = None,
+    launcher: str = "local",
 ) -> dict[str, Any]:
-    """Everything: collect, train, evaluate, aggregate; writes results.json into `output_dir`."""
+    """Everything: collect, train, evaluate, aggregate; writes results.json into `output_dir`. `launcher`: where
+    the train and evaluate jobs run (`pipeline.run_jobs`: a local process pool, or Ray)."""
     preset = preset or PRESETS[preset_name]
     start = time.time()
     root = open_cache(work_dir, preset.protocol)
@@ -137,11 +143,11 @@ def run_benchmark(
     experiments = plan(preset)
     unique = sorted({r for runs in experiments.values() for r in runs}, key=lambda r: r.name)
     models = list({r.arm.model.with_seed(r.seed) for r in unique})
-    train_all(models, preset.protocol, data, root, preset.workers, "training models")
+    train_all(models, preset.protocol, data, root, preset.workers, "training models", launcher)
     train_seconds = time.time() - start
     arms = list({r.arm.label: r.arm for r in unique}.values())
     evaluated = evaluate_all(arms, preset.noise_scales, root, EVAL_SEED, preset.n_eval_episodes, data["clean"][0],
-                             True, preset.seeds, preset.workers, "robustness sweeps")  # fmt: skip
+                             True, preset.seeds, preset.workers, "robustness sweeps", launcher)  # fmt: skip
     per_run = {r.name: evaluated[r.arm.label][r.seed]["policies"][f"{r.arm.label}_s{r.seed}"] for r in unique}
     expert = evaluated["expert"][0]
     label = {"skills": lambda r: (r.head, r.n_skills), "fractions": lambda r: (r.head, r.fraction),

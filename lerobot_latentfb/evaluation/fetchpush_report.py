@@ -156,6 +156,11 @@ def write_results(result: dict[str, Any], output_dir: Path) -> Path:
         lines.append(f"- scripted expert under the same noise (reference row, not a ceiling): success "
                      f"{' / '.join(f'{100 * v:.0f}' for v in e['success'])} %, AUC {100 * e['auc']:.1f}")  # fmt: skip
     lines.append("")
+    capped = sorted(name for name, r in result["runs"].items() if r.get("plateau_step") is None)
+    if capped:
+        lines += [f"> **{len(capped)} of {len(result['runs'])} models stopped at the step cap, still improving** "
+                  f"({', '.join(capped[:6])}{'…' if len(capped) > 6 else ''}): a comparison among them favours the "
+                  "head that learns faster at its learning rate, not the more robust one.", ""]  # fmt: skip
     if "demo" in t:
         lines += ["## LatentFB(20) vs MDN(20)", ""]
         lines += paired_lines(result, {"LatentFB(20)": "latentfb_C20", "MDN(20)": "mdn_C20"}, "MDN(20)")

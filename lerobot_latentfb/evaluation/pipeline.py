@@ -14,6 +14,7 @@ import shlex
 import shutil
 import subprocess
 import sys
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -209,21 +210,45 @@ def evaluate_arm(paths: list[Path], names: list[str], scales: tuple[float, ...],
     return result
 
 
-def _pool(workers: int) -> ProcessPoolExecutor:
-    return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+LAUNCHERS = ("local", "ray")
+
+
+def run_jobs(fn: Callable, jobs: list[tuple], workers: int, launcher: str, desc: str) -> list[Any]:
+    """`fn(*job)` for every job, results in job order: a local process pool (default), or Ray tasks of one CPU
+    each (`ray.init()` starts a local cluster, or joins the one RAY_ADDRESS names) for grids past one machine."""
+    if launcher == "ray":
+        import ray  # the `scale` extra
+
+        if not ray.is_initialized():
+            ray.init(num_cpus=workers if "RAY_ADDRESS" not in os.environ else None, include_dashboard=False,
+                     log_to_driver=False, configure_logging=False)  # fmt: skip
+        task = ray.remote(num_cpus=1)(fn)
+        refs = [task.remote(*job) for job in jobs]
+        pending, bar = list(refs), tqdm(total=len(refs), desc=desc)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            bar.update(len(done))
+        bar.close()
+        return ray.get(refs)
+    if launcher != "local":
+        raise LatentFBError("launcher", f"one of {LAUNCHERS}", repr(launcher), "pass --launcher=local")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+        futures = {pool.submit(fn, *job): i for i, job in enumerate(jobs)}
+        results: list[Any] = [None] * len(jobs)
+        for f in tqdm(as_completed(futures), total=len(futures), desc=desc):
+            results[futures[f]] = f.result()
+    return results
 
 
 def train_all(models: list[Model], protocol: Protocol, data: dict[str, tuple[Path, int]], root: Path,
-              workers: int, desc: str) -> None:  # fmt: skip
-    with _pool(workers) as pool:
-        futures = [pool.submit(train_model, m, protocol, *data[m.data], root / "train" / m.name) for m in models]
-        for f in tqdm(as_completed(futures), total=len(futures), desc=desc):
-            f.result()
+              workers: int, desc: str, launcher: str = "local") -> None:  # fmt: skip
+    jobs = [(m, protocol, *data[m.data], root / "train" / m.name) for m in models]
+    run_jobs(train_model, jobs, workers, launcher, desc)
 
 
 def evaluate_all(arms: list[Arm], scales: tuple[float, ...], root: Path, seed: int, n_episodes: int,
-                 reference: Path, expert: bool, seeds: tuple[int, ...], workers: int,
-                 desc: str) -> dict[str, dict[int, dict[str, Any]]]:  # fmt: skip
+                 reference: Path, expert: bool, seeds: tuple[int, ...], workers: int, desc: str,
+                 launcher: str = "local") -> dict[str, dict[int, dict[str, Any]]]:  # fmt: skip
     """Per arm label: {training seed: robustness result of that model}; plus 'expert' when asked. Cached per
     (episode seeds, episode count, σ grid): the reference std is the root's clean data, one per root."""
     jobs = []
@@ -236,16 +261,11 @@ def evaluate_all(arms: list[Arm], scales: tuple[float, ...], root: Path, seed: i
     if expert:
         jobs.append(("expert", 0, [], [], True))
     cache = root / "eval" / f"{seed}_{n_episodes}x{'-'.join(map(str, scales))}"
+    calls = [(paths, names, scales, seed, n_episodes, reference, exp, cache / f"{label}_s{s}.json")
+             for label, s, paths, names, exp in jobs]  # fmt: skip
     results: dict[str, dict[int, dict[str, Any]]] = {}
-    with _pool(workers) as pool:
-        futures = {
-            pool.submit(evaluate_arm, paths, names, scales, seed, n_episodes, reference, exp,
-                        cache / f"{label}_s{s}.json"): (label, s)
-            for label, s, paths, names, exp in jobs
-        }  # fmt: skip
-        for f in tqdm(as_completed(futures), total=len(futures), desc=desc):
-            label, s = futures[f]
-            results.setdefault(label, {})[s] = f.result()
+    for (label, s, *_), result in zip(jobs, run_jobs(evaluate_arm, calls, workers, launcher, desc), strict=True):
+        results.setdefault(label, {})[s] = result
     return results
 
 

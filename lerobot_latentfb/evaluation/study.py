@@ -154,7 +154,14 @@ def main_arms(
     return pairs
 
 
-def run_study(preset_name: str, output_dir: Path, work_dir: Path, command: str, preset: StudyPreset | None = None):
+def run_study(
+    preset_name: str,
+    output_dir: Path,
+    work_dir: Path,
+    command: str,
+    preset: StudyPreset | None = None,
+    launcher: str = "local",
+):
     """Everything but the report; writes and returns study.json."""
     preset = preset or PRESETS[preset_name]
     start = time.time()
@@ -164,9 +171,9 @@ def run_study(preset_name: str, output_dir: Path, work_dir: Path, command: str, 
     reference = data["clean"][0]  # one noise definition for every arm: the clean demos' std
     candidates = {h: [Arm(Model(h, "dart", canonical(h, s))) for s in configs] for h, configs in preset.tuning.items()}
     tune_arms = [a for arms in candidates.values() for a in arms]
-    train_all([a.model for a in tune_arms], p, data, work, w, "tuning: training")
+    train_all([a.model for a in tune_arms], p, data, work, w, "tuning: training", launcher)
     tuned_raw = evaluate_all(tune_arms, scales, work, TUNING_SEED, preset.tune_episodes, reference, False, (0,), w,
-                             "tuning: robustness")  # fmt: skip
+                             "tuning: robustness", launcher)  # fmt: skip
     tuned = {label: outcomes(r) for label, r in tuned_raw.items()}
     chosen = tuning_choice(tuned, candidates, preset.noise_scales)
     settings = {h: tuple(tuple(kv) for kv in c["settings"]) for h, c in chosen.items()}
@@ -175,7 +182,7 @@ def run_study(preset_name: str, output_dir: Path, work_dir: Path, command: str, 
     exec_candidates = {h: [base[h], *[Arm(base[h].model, ex) for ex in variants]]
                        for h, variants in execution_variants(preset).items()}  # fmt: skip
     exec_raw = evaluate_all([a for arms in exec_candidates.values() for a in arms[1:]], scales, work, TUNING_SEED,
-                            preset.tune_episodes, reference, False, (0,), w, "tuning: execution")  # fmt: skip
+                            preset.tune_episodes, reference, False, (0,), w, "tuning: execution", launcher)  # fmt: skip
     tuned.update({label: outcomes(r) for label, r in exec_raw.items()})
     chosen_execution = tuning_choice(tuned, exec_candidates, preset.noise_scales)
     execution = {h: tuple(tuple(kv) for kv in c["execution"]) for h, c in chosen_execution.items()}
@@ -187,10 +194,11 @@ def run_study(preset_name: str, output_dir: Path, work_dir: Path, command: str, 
     for i, seed in enumerate(preset.seeds):
         seed_arms = [a for a in arms if (i == 0 or not a.first_seed_only) and (i < n_clean or a.model.data != "clean")]
         batch = [a.model.with_seed(seed) for a in {a.model.label: a for a in seed_arms}.values()]
-        train_all(batch, p, data, work, w, f"main: training seed {seed}")
+        train_all(batch, p, data, work, w, f"main: training seed {seed}", launcher)
         models += batch
         evaluated = evaluate_all(seed_arms, scales, work, STUDY_EVAL_SEED, preset.eval_episodes, reference,
-                                 seed == preset.seeds[0], (seed,), w, f"main: robustness seed {seed}")  # fmt: skip
+                                 seed == preset.seeds[0], (seed,), w, f"main: robustness seed {seed}",
+                                 launcher)  # fmt: skip
         for label, per_seed in evaluated.items():
             main_raw.setdefault(label, {}).update(per_seed)
     result = {

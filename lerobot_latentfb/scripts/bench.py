@@ -31,6 +31,7 @@ class BenchConfig:
     preset: str = "quick"  # demo | quick | full | study | study_tiny
     output_dir: Path | None = None  # default benchmarks/fetchpush/<preset> (outputs/demo for the demo)
     work_dir: Path = Path("outputs/bench/fetchpush")  # datasets + checkpoints (reused on rerun)
+    launcher: str = "local"  # local | ray: where the train/evaluate jobs run (Ray: `pip install -e ".[scale]"`)
     report_only: bool = False  # rewrite RESULTS.md and the PNGs from an existing results.json, run nothing
 
 
@@ -54,7 +55,7 @@ def run(cfg: BenchConfig) -> None:
         result = json.loads((output_dir / saved).read_text())
         result["report_command"] = shell_command()
     else:
-        result = pipeline(cfg.preset, output_dir, cfg.work_dir, shell_command())
+        result = pipeline(cfg.preset, output_dir, cfg.work_dir, shell_command(), launcher=cfg.launcher)
     path = writer(result, output_dir)
     print(path.read_text())
     print(f"report: {path}\nplots: {sorted(str(p) for p in output_dir.glob('*.png'))}")
