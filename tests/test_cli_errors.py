@@ -57,3 +57,22 @@ def test_push_without_repo_id_or_with_a_missing_eval_file(tmp_path):
     one_clear_line(run("latentfb-push", f"--policy.path={FIXTURE}"), "repo_id", "<user>/<name>")
     one_clear_line(run("latentfb-push", f"--policy.path={FIXTURE}", "--repo_id=me/x",
                        f"--eval_path={tmp_path / 'none.json'}"), "eval_path")  # fmt: skip
+
+
+@pytest.mark.slow
+def test_dataset_whose_features_do_not_match_the_policy(switching_dataset, tmp_path):
+    # The fixture policy reads a 28-d FetchPush state; the switching dataset has a 2-d one.
+    one_clear_line(run("latentfb-skills", f"--policy.path={FIXTURE}", "--dataset.repo_id=local/switching",
+                       f"--dataset.root={switching_dataset}", f"--output_dir={tmp_path / 'out'}"),
+                   "observation.state")  # fmt: skip
+
+
+@pytest.mark.slow
+def test_reference_dataset_without_stats(tmp_path):
+    data = tmp_path / "fetch_push"
+    collect = run("latentfb-collect", "--n_episodes=2", f"--root={data}", "--progress=false")
+    assert collect.returncode == 0, collect.stderr[-2000:]
+    (data / "meta" / "stats.json").unlink()
+    one_clear_line(run("latentfb-robustness", f"--policy_paths=[{FIXTURE}]", "--env.type=fetch_push",
+                       f"--reference_stats={data}", "--n_episodes=1", f"--output_dir={tmp_path / 'out'}"),
+                   "reference_stats")  # fmt: skip
