@@ -35,6 +35,6 @@ print("skill per step (posterior argmax):", skills.skill.tolist())
 print("skills used:", sorted(set(skills.skill.tolist())))
 
 # Each skill's latent goal g_c and gain K_c (for mdn: read off its linear mean layer with eq. 2).
-goals, gains = policy.model.head.goals_and_gains()
+goals, gains = policy.goals_and_gains()
 for c in sorted(set(skills.skill.tolist())):
     print(f"skill {c}: goal {goals[c].detach().numpy().round(2)}  |K| {gains[c].norm().item():.2f}")

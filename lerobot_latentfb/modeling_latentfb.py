@@ -179,6 +179,13 @@ class LatentFBPolicy(PreTrainedPolicy):
         self.__dict__.update(last_latent=z, last_skill=skill, skill_switches=switches)
         return action
 
+    def goals_and_gains(self) -> tuple[Tensor, Tensor]:
+        """Each skill's latent goal g_c (C, S) and gain K_c (C, A, S); for `mdn` read off its linear means (eq. 2)."""
+        if not self.config.has_skills:
+            raise LatentFBError("policy.head", "a head with skills (latentfb, mdn_fb, mdn)", repr(self.config.head),
+                                "bc has no goals or gains; train a skill head")  # fmt: skip
+        return self.model.head.goals_and_gains()
+
     def predict_action_chunk(self, batch: dict[str, Tensor]) -> Tensor:
         """(B, 1, A): one action per step, as in the paper."""
         return self.select_action(batch).unsqueeze(1)

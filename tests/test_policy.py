@@ -169,11 +169,17 @@ def test_infer_skills_posterior_is_bayes_rule(head):
 
 def test_goals_and_gains_of_mdn_reproduce_its_means():
     """The mdn head's linear mean layer, read with eq. 2, gives the same component means."""
-    head = small_policy("mdn").model.head
-    goals, gains = head.goals_and_gains()
+    policy = small_policy("mdn")
+    head = policy.model.head
+    goals, gains = policy.goals_and_gains()  # the public way in
     z = torch.randn(7, 4)
     _, means, _ = head.components(z)
     torch.testing.assert_close(eq.feedback_law(z, goals, gains), means, atol=1e-4, rtol=1e-4)
+
+
+def test_bc_has_no_goals_or_gains():
+    with pytest.raises(LatentFBError, match="policy.head.*bc has no goals"):
+        small_policy("bc").goals_and_gains()
 
 
 @pytest.mark.parametrize("head", HEADS)

@@ -74,7 +74,7 @@ def main() -> None:
     for name, ckpt in ckpts.items():
         checkpoint = load_policy("skills", ckpt, None, "cpu", skills=True)
         episodes = encode_episodes(checkpoint, held_out, source="posterior", progress=False)
-        goals, gains = (t.detach().numpy() for t in checkpoint.policy.model.head.goals_and_gains())
+        goals, gains = (t.detach().numpy() for t in checkpoint.policy.goals_and_gains())
         summary = skill_summary(episodes, n_skills=20)
         stability = stability_summary(episodes, goals, gains)
         results[name] = {

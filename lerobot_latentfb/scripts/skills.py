@@ -33,7 +33,7 @@ class SkillsConfig(EpisodeArgs):
 
 def run(cfg: SkillsConfig) -> dict[str, Path]:
     policy, episodes, names, header = load_episodes(cfg)
-    goals, _ = policy.model.head.goals_and_gains()
+    goals, _ = policy.goals_and_gains()
     return write_skill_report(
         episodes,
         policy.config.n_skills,

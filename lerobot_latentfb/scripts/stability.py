@@ -34,7 +34,7 @@ class StabilityConfig(EpisodeArgs):
 
 def run(cfg: StabilityConfig) -> dict[str, Path]:
     policy, episodes, _, header = load_episodes(cfg)
-    goals, gains = (t.detach().cpu().numpy() for t in policy.model.head.goals_and_gains())
+    goals, gains = (t.detach().cpu().numpy() for t in policy.goals_and_gains())
     if policy.config.head == "mdn":
         header["gains"] = "read off the mdn mean layer with eq. 2 (exact only without tanh and for A ≤ S)"
     return write_stability_report(episodes, goals, gains, cfg.output_dir, header, cfg.ridge)
