@@ -42,7 +42,12 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=10_000)
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "soak.md")
+    parser.add_argument("--report_only", action="store_true", help="re-render soak.md from soak.json, run nothing")
     args = parser.parse_args()
+    if args.report_only:
+        data = json.loads(args.out.with_suffix(".json").read_text())
+        render({**data, "report_command": shlex.join(["python", *sys.argv])}, args.out)
+        return
     start = time.time()
     datasets.disable_progress_bars()
     with tempfile.TemporaryDirectory() as tmp:
@@ -55,27 +60,37 @@ def main() -> None:
             futures = {(h, d): pool.submit(job, h, root, args.steps, Path(tmp) / f"{h}_{d}")
                        for d, root in roots.items() for h in HEADS}  # fmt: skip
             results = {f"{h}/{d}": f.result() for (h, d), f in futures.items()}
-    total = sum(len(r["non_finite_parameters"]) + (r["loss_error"] is not None) for r in results.values())
     m = machine_info()
     header = {"command": shlex.join(["python", *sys.argv]), "commit": commit(), "machine": m,
-              "wall_seconds": time.time() - start, "episodes": len(episodes)}  # fmt: skip
+              "wall_seconds": time.time() - start, "episodes": len(episodes), "steps": args.steps}  # fmt: skip
     args.out.with_suffix(".json").write_text(json.dumps({**header, "results": results}, indent=1))
+    render(json.loads(args.out.with_suffix(".json").read_text()), args.out)
+
+
+def render(data: dict, out: Path) -> None:
+    """soak.md from soak.json (bc has no latent state, skills or gains: its magnitudes are "—")."""
+    results, m = data["results"], data["machine"]
+    total = sum(len(r["non_finite_parameters"]) + (r["loss_error"] is not None) for r in results.values())
     lines = [
         "# Soak: non-finite values and magnitudes over long training", "",
-        f"- command: `{header['command']}`; commit {header['commit']}; wall time {header['wall_seconds'] / 60:.1f} min",
+        f"- command: `{data['command']}`; commit {data['commit']}; wall time {data['wall_seconds'] / 60:.1f} min",
+        *([f"- re-rendered from soak.json by `{data['report_command']}`"] if "report_command" in data else []),
         f"- machine: {m['host']}, {m['platform']}, {m['cpu_count']} CPUs; torch {m['torch']}, lerobot {m['lerobot']}",
-        f"- {args.steps} steps per model, batch 256, shipped head defaults; data: {len(episodes)} FetchPush expert "
-        "demos, and the same demos made adversarial (constant dims, runs of exact zero actions, 1% outliers at "
-        "100× std)",
+        f"- {next(iter(results.values()))['steps']} steps per model, batch 256, shipped head defaults; data: "
+        f"{data['episodes']} "
+        "FetchPush expert demos, and the same demos made adversarial (constant dims, runs of exact zero actions, "
+        "1% outliers at 100× std)",
         f"- **non-finite events in total: {total}**", "",
         "| head / data | non-finite parameters | loss error | max abs z | max σ | max gain |",
         "|---|---|---|---|---|---|",
     ]  # fmt: skip
     for name, r in results.items():
-        lines.append(f"| {name} | {len(r['non_finite_parameters'])} | {r['loss_error'] or '—'} | "
-                     f"{r['max_abs_z']:.3g} | {r['max_sigma']:.3g} | {r['max_gain']:.3g} |")  # fmt: skip
-    args.out.write_text("\n".join(lines) + "\n")
-    print(args.out.read_text())
+        mags = ["—"] * 3 if name.startswith("bc/") else [f"{r[k]:.3g}" for k in ("max_abs_z", "max_sigma", "max_gain")]
+        lines.append(
+            f"| {name} | {len(r['non_finite_parameters'])} | {r['loss_error'] or '—'} | " + " | ".join(mags) + " |"
+        )
+    out.write_text("\n".join(lines) + "\n")
+    print(out.read_text())
 
 
 if __name__ == "__main__":
