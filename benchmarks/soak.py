@@ -25,8 +25,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot_latentfb.configuration_latentfb import HEADS, LatentFBConfig
 from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
 from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
-from lerobot_latentfb.evaluation.pipeline import commit
-from lerobot_latentfb.evaluation.robustness import machine_info
+from lerobot_latentfb.provenance import commit, machine_info
 from lerobot_latentfb.soak import adversarial, soak
 
 

@@ -8,9 +8,7 @@ that is an HTTP request to the hub, and the card is built from a fixed template 
 """
 
 import json
-import shlex
 import shutil
-import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -91,10 +89,6 @@ def model_card(
         "## Citation", "", "```bibtex", CITATION, "```", "",
     ]  # fmt: skip
     return ModelCard("\n".join(text))
-
-
-def command_line() -> str:
-    return shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]])
 
 
 def push_checkpoint(ckpt: Path, repo_id: str, robustness_path: Path | None = None, private: bool = False) -> str:

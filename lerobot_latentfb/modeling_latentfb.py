@@ -53,7 +53,8 @@ class LatentFBPolicy(PreTrainedPolicy):
 
     def generate_model_card(self, dataset_repo_id, model_type, license, tags, cfg=None, dataset_meta=None):
         """LeRobot's push_model_to_hub asks for the card here: ours says what the model is (hub.model_card)."""
-        from lerobot_latentfb.hub import command_line, model_card
+        from lerobot_latentfb.hub import model_card
+        from lerobot_latentfb.provenance import command_line
 
         return model_card(self.config, self.config.repo_id, dataset_repo_id, command_line())
 

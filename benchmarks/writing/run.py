@@ -29,8 +29,8 @@ from lerobot_latentfb.envs.writing import WritingEnvConfig
 from lerobot_latentfb.evaluation.latent_frechet import evaluate_latent_frechet
 from lerobot_latentfb.evaluation.latents import encode_episodes
 from lerobot_latentfb.evaluation.loading import load_policy
-from lerobot_latentfb.evaluation.robustness import machine_info
 from lerobot_latentfb.evaluation.skill_stats import usage_by_task
+from lerobot_latentfb.provenance import machine_info
 from lerobot_latentfb.training import train_in_memory
 
 matplotlib.use("Agg")

@@ -20,14 +20,13 @@ from lerobot_latentfb.evaluation.pipeline import (
     Arm,
     Protocol,
     collect_both,
-    commit,
     evaluate_all,
     open_cache,
     shipped,
     train_all,
     training_summary,
 )  # fmt: skip
-from lerobot_latentfb.evaluation.robustness import machine_info
+from lerobot_latentfb.provenance import commit, machine_info
 from lerobot_latentfb.training import Plateau
 
 

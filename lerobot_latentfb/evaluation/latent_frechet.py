@@ -43,10 +43,11 @@ from lerobot_latentfb.evaluation.noise import (
     load_normalizer_stats,
     validate_scale,
 )
-from lerobot_latentfb.evaluation.robustness import machine_info, prepare_checkpoint
+from lerobot_latentfb.evaluation.robustness import prepare_checkpoint
 from lerobot_latentfb.evaluation.rollouts import check_inputs, default_name, episode_successes, play, seed_batches
 from lerobot_latentfb.evaluation.skill_stats import skills_used
 from lerobot_latentfb.evaluation.stability import frechet_per_step
+from lerobot_latentfb.provenance import machine_info
 
 SWEEPS = ("observation", "plant")
 

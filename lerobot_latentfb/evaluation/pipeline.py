@@ -10,10 +10,7 @@ same protocol (quick and study) share their models instead of training them twic
 import json
 import multiprocessing as mp
 import os
-import shlex
 import shutil
-import subprocess
-import sys
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
@@ -274,12 +271,3 @@ def training_summary(run_dir: Path) -> dict[str, Any]:
     log = json.loads((run_dir / "training_log.json").read_text())
     curve = [{k: row[k] for k in ("step", "loss", "val_loss", "val_action_mse")} for row in log["log"]]
     return {**{k: log["settings"][k] for k in ("steps", "plateau_step", "kept_step", "episodes")}, "curve": curve}
-
-
-def commit() -> str:
-    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
-    return out.stdout.strip() or "unknown"
-
-
-def shell_command() -> str:
-    return shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]])

@@ -11,15 +11,12 @@ first policy's normaliser stats), so policies trained on different data get the 
 optional "expert" row runs the env's scripted expert through the same rollout loop, seeds and noise.
 """
 
-import os
-import platform
 import shlex
 import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
-from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
@@ -57,23 +54,10 @@ from lerobot_latentfb.evaluation.rollouts import (
     seed_batches,
 )  # fmt: skip
 from lerobot_latentfb.evaluation.stats import robustness_auc, wilson_interval
+from lerobot_latentfb.provenance import machine_info
 
 EXPERT_NAME = "expert"  # the row of the scripted expert (`include_expert`)
 ARM_SEEDING = "per (row, σ) arm: set_seed(seed), make_env, make_policy, processors, rollouts (eval_main's order)"
-
-
-def machine_info() -> dict[str, Any]:
-    """Where the numbers came from: host, CPU/GPU, versions."""
-    return {
-        "host": platform.node(),
-        "platform": platform.platform(),
-        "cpu": platform.processor() or platform.machine(),
-        "cpu_count": os.cpu_count(),
-        "gpu": torch.cuda.get_device_name() if torch.cuda.is_available() else None,
-        "python": platform.python_version(),
-        "torch": torch.__version__,
-        "lerobot": version("lerobot"),
-    }
 
 
 def _check_seed(seed: object) -> int:

@@ -26,13 +26,12 @@ from lerobot_latentfb.evaluation.pipeline import (
     Settings,
     canonical,
     collect_both,
-    commit,
     evaluate_all,
     open_cache,
     train_all,
     training_summary,
 )  # fmt: skip
-from lerobot_latentfb.evaluation.robustness import machine_info
+from lerobot_latentfb.provenance import commit, machine_info
 from lerobot_latentfb.training import Plateau
 
 TUNING_SEED = 100_000  # tuning episodes: decisions are made here

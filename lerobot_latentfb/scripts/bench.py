@@ -18,10 +18,10 @@ from pathlib import Path
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.fetchpush_bench import PRESETS, run_benchmark
 from lerobot_latentfb.evaluation.fetchpush_report import write_results
-from lerobot_latentfb.evaluation.pipeline import shell_command
 from lerobot_latentfb.evaluation.study import PRESETS as STUDY_PRESETS
 from lerobot_latentfb.evaluation.study import run_study
 from lerobot_latentfb.evaluation.study_report import write_study
+from lerobot_latentfb.provenance import command_line
 from lerobot_latentfb.scripts.cli import guarded, parse
 
 
@@ -53,9 +53,9 @@ def run(cfg: BenchConfig) -> None:
         ("results.json", run_benchmark, write_results)  # fmt: skip
     if cfg.report_only:
         result = json.loads((output_dir / saved).read_text())
-        result["report_command"] = shell_command()
+        result["report_command"] = command_line()
     else:
-        result = pipeline(cfg.preset, output_dir, cfg.work_dir, shell_command(), launcher=cfg.launcher)
+        result = pipeline(cfg.preset, output_dir, cfg.work_dir, command_line(), launcher=cfg.launcher)
     path = writer(result, output_dir)
     print(path.read_text())
     print(f"report: {path}\nplots: {sorted(str(p) for p in output_dir.glob('*.png'))}")
