@@ -93,20 +93,23 @@ def test_lerobot_train_with_a_history_encoder(switching_dataset, tmp_path):
 
 
 @pytest.mark.slow
-def test_accelerate_launch_trains_across_two_cpu_processes(switching_dataset, tmp_path):
-    """LeRobot's own multi-process training, `accelerate launch ... lerobot-train`, with this policy: 2 CPU
-    processes (gloo), the checkpoint loads and acts."""
-    accelerate = str(Path(sys.executable).with_name("accelerate"))
+def test_multi_process_training_across_two_cpu_processes(switching_dataset, tmp_path):
+    """LeRobot's own multi-process training (its Accelerator) with this policy, 2 CPU processes over gloo.
+
+    `accelerate launch --cpu --num_processes=2` starts ONE process here: accelerate's multi-CPU launch needs MPI
+    (`--mpirun_hostfile`), which this machine lacks. torchrun, the launcher `accelerate launch --multi_gpu` uses,
+    starts the two processes, and LeRobot's Accelerator picks them up from the environment (MULTI_CPU)."""
+    torchrun = str(Path(sys.executable).with_name("torchrun"))
     cmd = [
-        accelerate, "launch", "--cpu", "--num_processes=2", "--num_machines=1", "--mixed_precision=no",
-        "--dynamo_backend=no", LEROBOT_TRAIN, "--policy.type=latentfb", "--policy.device=cpu", "--policy.n_skills=4",
-        "--dataset.repo_id=local/switching", f"--dataset.root={switching_dataset}", f"--output_dir={tmp_path / 'run'}",
-        "--steps=4", "--batch_size=8", "--save_freq=4", "--log_freq=2", "--num_workers=0", "--wandb.enable=false",
+        torchrun, "--standalone", "--nnodes=1", "--nproc_per_node=2", LEROBOT_TRAIN, "--policy.type=latentfb",
+        "--policy.device=cpu", "--policy.n_skills=4", "--dataset.repo_id=local/switching",
+        f"--dataset.root={switching_dataset}", f"--output_dir={tmp_path / 'run'}", "--steps=4", "--batch_size=8",
+        "--save_freq=4", "--log_freq=2", "--num_workers=0", "--wandb.enable=false",
     ]  # fmt: skip
     env = {**os.environ, "HF_HUB_OFFLINE": "1"}
     result = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
     assert result.returncode == 0, result.stderr[-3000:]
-    assert "Effective batch size: 8 x 2 = 16" in result.stdout + result.stderr  # two processes really ran
+    assert "Effective batch size: 8 x 2 = 16" in result.stdout + result.stderr  # two processes really trained
     ckpt = tmp_path / "run" / "checkpoints" / "last" / "pretrained_model"
     policy = LatentFBPolicy.from_pretrained(ckpt)
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(ckpt))
