@@ -128,12 +128,12 @@ class LatentFBPolicy(PreTrainedPolicy):
         info = {name: value.mean().item() for name, value in terms.items()}
         loss = per_sample.mean()
         if not math.isfinite(loss.item()):  # raised before backward and the optimizer step: weights stay finite
-            self._non_finite_loss(batch, obs, terms, per_sample)
+            self._non_finite_loss(batch, terms, per_sample)
         if reduction == "none":
             return per_sample, info
         return loss, info
 
-    def _non_finite_loss(self, batch: dict[str, Tensor], obs: Tensor, terms: dict[str, Tensor], per_sample: Tensor):
+    def _non_finite_loss(self, batch: dict[str, Tensor], terms: dict[str, Tensor], per_sample: Tensor):
         """Name what went non-finite: an input key, else the loss terms, the step and the batch rows."""
         for key in [*self.config.state_keys, ACTION]:
             bad = (~torch.isfinite(batch[key])).sum().item()
