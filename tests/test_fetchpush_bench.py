@@ -89,3 +89,16 @@ def test_ray_launcher_gives_the_local_pools_results(tmp_path):
     assert remote["expert"] == local["expert"]
     with pytest.raises(LatentFBError, match="launcher"):
         bench.run_benchmark("tiny", tmp_path / "x", tmp_path / "work_local", "pytest", tiny, "slurm")
+
+
+def test_a_cache_root_made_under_another_protocol_is_refused(tmp_path):
+    from lerobot_latentfb.evaluation.pipeline import open_cache
+
+    protocol = bench.PRESETS["quick"].protocol
+    root = open_cache(tmp_path, protocol)
+    assert open_cache(tmp_path, protocol) == root  # the same protocol reuses its root
+    (root / "protocol.json").write_text(
+        (root / "protocol.json").read_text().replace('"batch_size": 256', '"batch_size": 32')
+    )
+    with pytest.raises(LatentFBError, match="protocol.json.*another --work_dir"):
+        open_cache(tmp_path, protocol)

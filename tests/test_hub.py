@@ -61,6 +61,11 @@ def test_model_card_says_what_the_model_is_and_how_to_use_it():
     assert text.startswith("---\n") and "library_name: lerobot" in text  # hub metadata
 
 
+def test_latentfb_push_without_a_policy_path_is_one_clear_error():
+    with pytest.raises(SystemExit, match="error: policy.path.*--policy.path=<ckpt>"):
+        push_main(["--repo_id=me/x"])
+
+
 def test_push_to_hub_without_a_repo_id_fails_at_parse_time():
     with pytest.raises(LatentFBError, match="policy.repo_id.*--policy.repo_id=<user>/<name>"):
         small_config(push_to_hub=True)
