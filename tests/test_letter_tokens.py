@@ -10,6 +10,7 @@ from lerobot.utils.feature_utils import dataset_to_policy_features
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.datasets import character_trajectories as ct
 from lerobot_latentfb.datasets import letters
+from lerobot_latentfb.envs import letter_plant
 from lerobot_latentfb.errors import LatentFBError
 
 TOKEN = "observation.environment_state"
@@ -18,7 +19,7 @@ TOKEN = "observation.environment_state"
 def tokens_match_tasks(dataset: LeRobotDataset) -> None:
     hf = dataset.hf_dataset.with_format("numpy")
     tasks = {int(i): t for t, i in zip(dataset.meta.tasks.index, dataset.meta.tasks["task_index"], strict=True)}
-    expected = np.stack([letters.one_hot(tasks[int(i)]) for i in hf["task_index"]])
+    expected = np.stack([letter_plant.one_hot(tasks[int(i)]) for i in hf["task_index"]])
     np.testing.assert_array_equal(np.stack(hf[TOKEN]), expected)
 
 
@@ -48,17 +49,17 @@ def test_uci_dataset_has_the_one_hot_letter(tmp_path):
 
 
 def test_one_hot_and_template():
-    token = letters.one_hot("q")
-    assert token.dtype == np.float32 and token.sum() == 1 and letters.LETTERS[int(token.argmax())] == "q"
+    token = letter_plant.one_hot("q")
+    assert token.dtype == np.float32 and token.sum() == 1 and letter_plant.LETTERS[int(token.argmax())] == "q"
     with pytest.raises(LatentFBError, match="letter"):
-        letters.one_hot("f")
-    states, actions = letters.template_episode("v")
-    np.testing.assert_array_equal(states[0], letters.START)
+        letter_plant.one_hot("f")
+    states, actions = letter_plant.template_episode("v")
+    np.testing.assert_array_equal(states[0], letter_plant.START)
     np.testing.assert_allclose(states[1:], states[:-1] + actions[:-1])
     np.testing.assert_allclose(
-        (states[-1] + actions[-1])[:2], np.subtract(letters.WAYPOINTS["v"][-1], (0.0, 1.0)), atol=0.05
+        (states[-1] + actions[-1])[:2], np.subtract(letter_plant.WAYPOINTS["v"][-1], (0.0, 1.0)), atol=0.05
     )
-    np.testing.assert_array_equal(letters.template_episode("v")[0], states)  # noise-free: deterministic
+    np.testing.assert_array_equal(letter_plant.template_episode("v")[0], states)  # noise-free: deterministic
 
 
 def test_writer_errors(tmp_path):

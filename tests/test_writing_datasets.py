@@ -9,6 +9,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_latentfb.datasets import character_trajectories as ct
 from lerobot_latentfb.datasets import letters
+from lerobot_latentfb.envs import letter_plant
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.scripts import writing_data
 
@@ -36,10 +37,10 @@ def test_letters_dataset(tmp_path):
     check_consistent(dataset)
     states = episode_arrays(dataset, "observation.state")
     for episode in states:
-        np.testing.assert_allclose(episode[0], [0.0, 0.0, letters.PEN_UP])  # starts lifted at the origin
-        assert episode[:, 2].min() < letters.PEN_DOWN + letters.TOLERANCE  # writes on the paper
+        np.testing.assert_allclose(episode[0], [0.0, 0.0, letter_plant.PEN_UP])  # starts lifted at the origin
+        assert episode[:, 2].min() < letter_plant.PEN_DOWN + letter_plant.TOLERANCE  # writes on the paper
     actions = episode_arrays(dataset, "action")
-    assert all(np.all(a[-letters.HOLD_STEPS :] == 0) for a in actions)  # and stops
+    assert all(np.all(a[-letter_plant.HOLD_STEPS :] == 0) for a in actions)  # and stops
     item = dataset[0]
     assert isinstance(item["observation.state"], torch.Tensor) and item["task"] == "a"
 

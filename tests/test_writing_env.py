@@ -16,6 +16,7 @@ from lerobot.envs.utils import env_to_policy_features
 
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.datasets import letters
+from lerobot_latentfb.envs import letter_plant
 from lerobot_latentfb.envs.writing import DEFAULT_MARGIN, WritingEnv, WritingEnvConfig
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.training import train_in_memory
@@ -37,23 +38,23 @@ def run_episode(env: WritingEnv, actions: np.ndarray) -> list[dict]:
 def test_registered_with_state_token_and_action_features():
     assert EnvConfig.get_choice_class("writing") is WritingEnvConfig
     cfg = make_env_config("writing", letter="o")
-    assert cfg.task == "o" and cfg.fps == letters.FPS
+    assert cfg.task == "o" and cfg.fps == letter_plant.FPS
     features = env_to_policy_features(cfg)
     assert features["observation.state"].shape == features["action"].shape == (3,)
     assert features["observation.environment_state"].shape == (20,)
-    assert cfg.episode_length == len(letters.template_episode("o")[0]) + DEFAULT_MARGIN
+    assert cfg.episode_length == len(letter_plant.template_episode("o")[0]) + DEFAULT_MARGIN
 
 
 def test_starts_at_the_generator_start_and_integrates_displacements():
     env = WritingEnv("m")
     obs, info = env.reset(seed=3)
-    np.testing.assert_array_equal(obs["agent_pos"], letters.START.astype(np.float32))
-    np.testing.assert_array_equal(obs["environment_state"], letters.one_hot("m"))
+    np.testing.assert_array_equal(obs["agent_pos"], letter_plant.START.astype(np.float32))
+    np.testing.assert_array_equal(obs["environment_state"], letter_plant.one_hot("m"))
     assert obs["agent_pos"].dtype == np.float32 and not info["is_success"]
     assert env.observation_space.contains(obs)
     obs, *_ = env.step(np.array([0.1, -0.2, 0.05]))
     obs, *_, info = env.step(np.array([0.1, 0.0, 0.0]))
-    np.testing.assert_allclose(obs["agent_pos"], letters.START + [0.2, -0.2, 0.05], atol=1e-6)
+    np.testing.assert_allclose(obs["agent_pos"], letter_plant.START + [0.2, -0.2, 0.05], atol=1e-6)
     assert info["final_displacement"] == pytest.approx((np.linalg.norm([0.1, -0.2, 0.05]) + 0.1) / 2)
     assert env.task == "m" and "m" in env.task_description
     assert env.render().shape == (128, 128, 3)
@@ -72,7 +73,7 @@ def test_replayed_demos_succeed_only_at_the_final_step_and_stop(letter):
 
 def test_a_pen_that_keeps_drawing_fails_and_its_displacement_shows():
     env = WritingEnv("a")
-    _, actions = letters.template_episode("a")
+    _, actions = letter_plant.template_episode("a")
     infos = run_episode(env, np.concatenate([actions, np.tile([[0.05, 0.05, 0.0]], (200, 1))]))
     assert not infos[-1]["is_success"] and infos[-1]["distance_to_end"] > env.success_tolerance
     assert infos[-1]["final_displacement"] == pytest.approx(0.05 * np.sqrt(2))
@@ -104,6 +105,13 @@ def test_vector_env_for_lerobot_eval():
 def test_bad_config(kwargs, key):
     with pytest.raises(LatentFBError, match=key):
         WritingEnvConfig(**kwargs)
+
+
+def test_envs_import_no_dataset_module():
+    """The tasks-level arrow points one way: datasets (expert collection, letters) import envs, never back."""
+    code = "import sys, lerobot_latentfb.envs; print([m for m in sys.modules if 'latentfb.datasets' in m])"
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0 and result.stdout.strip() == "[]", result.stdout + result.stderr[-2000:]
 
 
 def test_bad_letter_and_action():

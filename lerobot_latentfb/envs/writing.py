@@ -1,6 +1,6 @@
 """The robot writing task (§IV-E) as a LeRobot env `writing`: a pen integrating 3-D displacements.
 
-The plant is the one the synthetic letters are generated on (`datasets/letters.py`): state = pen position
+The plant is the one the synthetic letters are generated on (`envs/letter_plant.py`): state = pen position
 x (z = pen height), action = displacement u, x_{t+1} = x_t + u_t, from the generator's start point. The
 observation carries the letter as a one-hot task token (the paper's character embedding), so a policy
 trained on a letters dataset is asked for one letter per env (`--env.letter=a`).
@@ -24,7 +24,7 @@ from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 
-from lerobot_latentfb.datasets.letters import FPS, LETTERS, PEN_DOWN, PEN_UP, one_hot, template_episode
+from lerobot_latentfb.envs.letter_plant import FPS, LETTERS, PEN_DOWN, PEN_UP, one_hot, template_episode
 from lerobot_latentfb.envs.vector import single_task_vector_env
 from lerobot_latentfb.errors import LatentFBError
 
