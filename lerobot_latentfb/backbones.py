@@ -1,7 +1,22 @@
-"""Backbones: observation → features. State inputs now; images, task and history join here later."""
+"""Backbones: observation → features h. State vectors, camera images and the task string.
+
+The state path is the paper's: an MLP trunk on the concatenated low-dim inputs (an LSTM over frames for a
+history). Cameras and tasks add features that are concatenated with the state before the trunk, so the
+head sees one vector h either way, and a state-only policy runs exactly the ops it ran before they existed.
+"""
+
+from pathlib import Path
 
 import torch
+import torchvision
 from torch import Tensor, nn
+
+from lerobot_latentfb.errors import LatentFBError
+
+# torchvision's ImageNet statistics: what its ResNet weights expect. LeRobot's ACT / Diffusion normalise images
+# with these too when they load ImageNet weights; here they are fixed buffers, so images need no dataset stats.
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
 def mlp(in_dim: int, hidden_dims: tuple[int, ...] | list[int], out_dim: int | None = None) -> nn.Sequential:
@@ -24,17 +39,20 @@ class StateBackbone(nn.Module):
     latentfb decoder reconstructs.
     """
 
-    def __init__(self, state_keys: list[str], obs_dim: int, hidden_dims: tuple[int, ...], n_obs_steps: int = 1):
+    def __init__(self, state_keys: list[str], in_dim: int, hidden_dims: tuple[int, ...], n_obs_steps: int = 1):
         super().__init__()
         self.state_keys = list(state_keys)
-        self.trunk = mlp(obs_dim, hidden_dims)
+        self.trunk = mlp(in_dim, hidden_dims)
         self.feature_dim = hidden_dims[-1]
         self.history = nn.LSTM(self.feature_dim, self.feature_dim, batch_first=True) if n_obs_steps > 1 else None
 
     def observation_vector(self, batch: dict[str, Tensor]) -> Tensor:
-        """(B, D), or (B, T, D) for a history."""
+        """(B, D), or (B, T, D) for a history; (B, 0) for a policy without state inputs."""
         if len(self.state_keys) == 1:
             return batch[self.state_keys[0]]
+        if not self.state_keys:
+            first = next(v for v in batch.values() if isinstance(v, Tensor))
+            return first.new_zeros(first.shape[0], 0)
         return torch.cat([batch[k] for k in self.state_keys], dim=-1)
 
     @staticmethod
@@ -46,3 +64,62 @@ class StateBackbone(nn.Module):
         if self.history is not None:
             h = self.history(h)[0][:, -1]  # the LSTM output at the current frame
         return h
+
+
+def small_cnn(out_channels: int = 64) -> nn.Sequential:
+    """4 strided 3×3 convolutions (÷16 resolution): a CPU-sized stand-in for a ResNet (~0.1 M parameters)."""
+    widths = (16, 32, 64, out_channels)
+    layers: list[nn.Module] = []
+    in_channels = 3
+    for width in widths:
+        layers += [nn.Conv2d(in_channels, width, 3, stride=2, padding=1), nn.ReLU()]
+        in_channels = width
+    return nn.Sequential(*layers)
+
+
+def load_local_weights(module: nn.Module, path: str) -> None:
+    """A torchvision state dict from a local file; nothing is ever downloaded."""
+    if not Path(path).is_file():
+        raise LatentFBError(
+            "policy.pretrained_backbone_weights", "a local file holding a torchvision state dict",
+            repr(path),
+            "save one where the hub is reachable (torch.save(torchvision.models.resnet18(weights='DEFAULT')"
+            ".state_dict(), 'resnet18.pt')) and pass its path; or leave it None for random init",
+        )  # fmt: skip
+    state = torch.load(path, map_location="cpu", weights_only=True)
+    missing, unexpected = module.load_state_dict(state, strict=False)
+    if [k for k in missing if not k.startswith("fc.")]:
+        raise LatentFBError("policy.pretrained_backbone_weights", "the weights of the configured vision_backbone",
+                            f"missing {missing[:5]}, unexpected {unexpected[:5]}",
+                            "pass weights saved from the same torchvision model")  # fmt: skip
+
+
+class ImageEncoder(nn.Module):
+    """One encoder shared by every camera: (B, 3, H, W) in [0, 1] → (B, image_feature_dim) per camera.
+
+    A torchvision ResNet without its classifier (the backbone LeRobot's ACT and Diffusion use), or
+    `small_cnn`; global average pooling, then a linear projection to `feature_dim` features per camera.
+    """
+
+    def __init__(self, image_keys: list[str], backbone: str, feature_dim: int, weights: str | None = None):
+        super().__init__()
+        self.image_keys = list(image_keys)
+        if backbone == "small_cnn":
+            self.net, width = small_cnn(), 64
+        else:
+            resnet = getattr(torchvision.models, backbone)(weights=None)  # random init: no download, ever
+            if weights is not None:
+                load_local_weights(resnet, weights)
+            width = resnet.fc.in_features
+            self.net = nn.Sequential(*list(resnet.children())[:-2])  # drop avgpool + fc: keep the feature map
+        self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
+        self.project = nn.Linear(width, feature_dim)
+        self.feature_dim = feature_dim * len(self.image_keys)
+
+    def forward(self, batch: dict[str, Tensor]) -> Tensor:
+        """(B, n_cameras · feature_dim): the cameras in `image_keys` order, stacked through one forward."""
+        images = torch.cat([batch[k] for k in self.image_keys], dim=0)  # (n_cam · B, 3, H, W)
+        pooled = self.net((images - self.mean) / self.std).mean(dim=(-2, -1))
+        features = self.project(pooled)
+        return torch.cat(features.chunk(len(self.image_keys), dim=0), dim=-1)

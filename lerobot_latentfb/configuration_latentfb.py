@@ -13,6 +13,8 @@ HEADS = ("latentfb", "mdn_fb", "mdn", "bc")
 # field changes (tests/fixtures/checkpoints/v<N> holds one checkpoint per head of every version still readable).
 FORMAT_VERSION = 1
 SKILL_SELECTIONS = ("argmax", "sample")
+TASK_ENCODERS = ("none", "table")
+VISION_BACKBONES = ("resnet18", "resnet34", "small_cnn")  # backbones.ImageEncoder
 
 # Each head's shipped defaults for the fields left None below: what the FetchPush study chose for that head on
 # its TUNING seeds, trained on DART demos at batch 256 (benchmarks/fetchpush/study/STUDY.md, "Tuning"; the eval
@@ -49,7 +51,8 @@ class LatentFBConfig(PreTrainedConfig):
       - `mdn`: eq. 1, free component means μ_c(z) (robomimic / LIBERO GMM head), MDN likelihood.
       - `bc`: deterministic MLP on the encoder trunk, MSE.
     Inputs: `observation.state` and/or `observation.environment_state`, concatenated (normalised) into
-    the vector o that the encoder reads and the decoder reconstructs.
+    the vector o that the encoder reads and the decoder reconstructs; optionally cameras
+    (`observation.image`, `observation.images.*`) and the frame's `task` string (backbones.py).
     """
 
     # Input / output structure.
@@ -62,8 +65,25 @@ class LatentFBConfig(PreTrainedConfig):
             "STATE": NormalizationMode.MEAN_STD,  # o: the decoder reconstructs the normalised state
             "ENV": NormalizationMode.MEAN_STD,
             "ACTION": NormalizationMode.MEAN_STD,  # u: the action law acts in normalised action units
+            "VISUAL": NormalizationMode.IDENTITY,  # images stay in [0, 1]; the encoder applies ImageNet stats
         }
     )
+
+    # Cameras (`observation.image` / `observation.images.*`): one encoder shared by every camera, whose pooled
+    # features join the state in o. Names as in LeRobot's ACT / Diffusion where they exist.
+    vision_backbone: str = "resnet18"  # torchvision ResNet (ACT / Diffusion: resnet18) or small_cnn (CPU-sized)
+    # A LOCAL torchvision state-dict file (ACT's field names a hub weight, which cannot be downloaded here);
+    # None = random init.
+    pretrained_backbone_weights: str | None = None
+    image_feature_dim: int = 64  # features per camera after pooling + projection (part of o: see the README)
+    resize_shape: tuple[int, int] | None = None  # (H, W) every camera is resized to by the preprocessor
+
+    # Task / language conditioning: a learned embedding per task string, concatenated with o before the trunk.
+    # Off by default, so policies trained before it existed (the writing task's per-letter tasks) train as they
+    # did; a multi-task dataset with it off gets a warning.
+    task_encoder: str = "none"  # none | table (rows from the dataset's tasks, saved in config.json)
+    task_embedding_dim: int = 32  # width of a task's embedding
+    task_names: list[str] = field(default_factory=list)  # the table's rows: the dataset's tasks, in task_index order
 
     # Model.
     head: str = "latentfb"  # latentfb | mdn_fb | mdn | bc (see class docstring)
@@ -163,6 +183,17 @@ class LatentFBConfig(PreTrainedConfig):
             raise LatentFBError(
                 "policy.n_obs_steps", "an integer ≥ 1", repr(self.n_obs_steps), "pass --policy.n_obs_steps=1"
             )
+        if self.vision_backbone not in VISION_BACKBONES:
+            raise LatentFBError("policy.vision_backbone", f"one of {VISION_BACKBONES}", repr(self.vision_backbone),
+                                "pass --policy.vision_backbone=resnet18")  # fmt: skip
+        if self.task_encoder not in TASK_ENCODERS:
+            raise LatentFBError("policy.task_encoder", f"one of {TASK_ENCODERS}", repr(self.task_encoder),
+                                "pass --policy.task_encoder=table (or none)")  # fmt: skip
+        if self.resize_shape is not None:
+            self.resize_shape = tuple(self.resize_shape)
+            if len(self.resize_shape) != 2 or min(self.resize_shape) < 8:
+                raise LatentFBError("policy.resize_shape", "(H, W), both ≥ 8", repr(self.resize_shape),
+                                    "pass e.g. --policy.resize_shape='[96,96]'")  # fmt: skip
 
     @property
     def has_skills(self) -> bool:
@@ -174,8 +205,30 @@ class LatentFBConfig(PreTrainedConfig):
         return [k for k in (OBS_STATE, OBS_ENV_STATE) if k in self.input_features]
 
     @property
-    def obs_dim(self) -> int:
+    def image_keys(self) -> list[str]:
+        """The cameras, in the fixed order their features are concatenated."""
+        return sorted(k for k, f in self.input_features.items() if f.type is FeatureType.VISUAL)
+
+    @property
+    def image_shape(self) -> tuple[int, int, int] | None:
+        """(3, H, W) that every camera arrives in after the preprocessor; None without cameras."""
+        if not self.image_keys:
+            return None
+        shape = tuple(self.input_features[self.image_keys[0]].shape)
+        return (shape[0], *self.resize_shape) if self.resize_shape else shape
+
+    @property
+    def uses_task(self) -> bool:
+        return self.task_encoder == "table"
+
+    @property
+    def state_dim(self) -> int:
         return sum(self.input_features[k].shape[0] for k in self.state_keys)
+
+    @property
+    def obs_dim(self) -> int:
+        """Width of o, what the decoder reconstructs: the state, then each camera's (detached) features."""
+        return self.state_dim + len(self.image_keys) * self.image_feature_dim
 
     @property
     def action_dim(self) -> int:
@@ -190,13 +243,25 @@ class LatentFBConfig(PreTrainedConfig):
                 f"keys {sorted(self.output_features)}",
                 "use a dataset with an 'action' feature (or set policy.output_features)",
             )
-        if not self.state_keys:
+        if not self.state_keys and not self.image_keys:
             raise LatentFBError(
                 "input_features",
-                f"'{OBS_STATE}' and/or '{OBS_ENV_STATE}'",
+                f"'{OBS_STATE}', '{OBS_ENV_STATE}' and/or camera features ('observation.images.*')",
                 f"keys {sorted(self.input_features)}",
-                "use a dataset with a low-dimensional state feature (image-only input is not supported yet)",
+                "use a dataset with a low-dimensional state or a camera feature",
             )
+        shapes = {k: tuple(self.input_features[k].shape) for k in self.image_keys}
+        for key, shape in shapes.items():
+            if len(shape) != 3 or shape[0] != 3:
+                raise LatentFBError(key, "an RGB camera feature of shape (3, H, W)", f"shape {shape}",
+                                    "store camera frames as RGB images in the dataset")  # fmt: skip
+        if len({s[1:] for s in shapes.values()}) > 1 and self.resize_shape is None:
+            raise LatentFBError("policy.resize_shape", "one (H, W) for every camera (they share one encoder)",
+                                f"camera shapes {shapes}", "pass e.g. --policy.resize_shape='[96,96]'")  # fmt: skip
+        if (self.image_keys or self.uses_task) and self.n_obs_steps > 1:
+            raise LatentFBError("policy.n_obs_steps", "1 with cameras or task conditioning (the history "
+                                "encoder reads state vectors only)", repr(self.n_obs_steps),
+                                "pass --policy.n_obs_steps=1")  # fmt: skip
         for key in self.state_keys + [ACTION]:
             feature = self.input_features.get(key) or self.output_features[key]
             if len(feature.shape) != 1:

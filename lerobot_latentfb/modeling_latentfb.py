@@ -1,5 +1,6 @@
 """LatentFBPolicy: a thin LeRobot policy over the core `LatentFB` module (backbone + head)."""
 
+import logging
 import math
 from collections import deque
 
@@ -9,25 +10,100 @@ from lerobot.utils.constants import ACTION
 from safetensors import safe_open
 from torch import Tensor, nn
 
-from lerobot_latentfb.backbones import StateBackbone
+from lerobot_latentfb.backbones import ImageEncoder, StateBackbone
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.heads import BCHead, SkillHead, SkillInference
 
 
 class LatentFB(nn.Module):
-    """Observation backbone + action head; the heads are in heads.py."""
+    """Observation backbone + action head; the heads are in heads.py.
+
+    o = state ⊕ each camera's pooled features (detached in the decoder's target; see `observation`); the
+    trunk reads o ⊕ the task embedding. Without cameras and tasks, o is the state and nothing else runs.
+    """
 
     def __init__(self, config: LatentFBConfig):
         super().__init__()
-        self.backbone = StateBackbone(config.state_keys, config.obs_dim, config.hidden_dims, config.n_obs_steps)
+        self.images = None
+        if config.image_keys:
+            self.images = ImageEncoder(config.image_keys, config.vision_backbone, config.image_feature_dim,
+                                       config.pretrained_backbone_weights)  # fmt: skip
+        self.tasks = nn.Embedding(len(config.task_names), config.task_embedding_dim) if config.uses_task else None
+        self.task_index = {name: i for i, name in enumerate(config.task_names)}
+        trunk_dim = config.obs_dim + (config.task_embedding_dim if config.uses_task else 0)
+        self.backbone = StateBackbone(config.state_keys, trunk_dim, config.hidden_dims, config.n_obs_steps)
         feature_dim = self.backbone.feature_dim
         self.head = SkillHead(config, feature_dim, config.obs_dim) if config.has_skills else BCHead(config, feature_dim)
 
     def features(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
         """The current observation vector o (B, D) and the backbone features h."""
         obs = self.backbone.observation_vector(batch)
-        return self.backbone.current_observation(obs), self.backbone(obs)
+        if self.images is None and self.tasks is None:
+            return self.backbone.current_observation(obs), self.backbone(obs)
+        obs, trunk_input = self.observation(obs, batch)
+        return obs, self.backbone(trunk_input)
+
+    def observation(self, state: Tensor, batch: dict) -> tuple[Tensor, Tensor]:
+        """(o, trunk input) with cameras and / or a task.
+
+        The decoder p(o|z) reconstructs the state and the cameras' pooled features with the gradient stopped:
+        z must carry what the policy sees, while the image encoder is shaped by the action term alone — its
+        features cannot shrink to make the reconstruction easy. The task is a condition, not reconstructed.
+        """
+        target, inputs = [state], [state]
+        if self.images is not None:
+            image_features = self.images(batch)
+            target.append(image_features.detach())
+            inputs.append(image_features)
+        if self.tasks is not None:
+            inputs.append(self.tasks(self.task_ids(batch, len(state))))
+        return torch.cat(target, dim=-1), torch.cat(inputs, dim=-1)
+
+    def task_ids(self, batch: dict, batch_size: int) -> Tensor:
+        """Row of each frame's task string in the table; an unknown string names the known ones."""
+        tasks = batch.get("task")
+        if tasks is None:
+            raise LatentFBError(
+                "task", "each frame's task string in the batch (policy.task_encoder=table)",
+                f"keys {sorted(k for k in batch if isinstance(k, str))}",
+                "train on a LeRobotDataset whose frames have tasks; at eval pass batch['task'] (lerobot-eval does), "
+                "or train with --policy.task_encoder=none",
+            )  # fmt: skip
+        tasks = [tasks] if isinstance(tasks, str) else list(tasks)
+        unknown = [t for t in tasks if t not in self.task_index]
+        if unknown or len(tasks) != batch_size:
+            raise LatentFBError(
+                "task", f"{batch_size} task string(s), each one of the {len(self.task_index)} the policy was "
+                f"trained on: {list(self.task_index)}",
+                f"unknown {unknown[:3]}" if unknown else f"{len(tasks)} strings", "pass one of the known tasks",
+            )  # fmt: skip
+        return torch.tensor([self.task_index[t] for t in tasks], device=self.tasks.weight.device)
+
+
+def resolve_tasks(config: LatentFBConfig, dataset_meta) -> None:
+    """The task table's rows from the dataset's tasks (task_index order); a warning when a multi-task dataset
+    trains a task-blind policy."""
+    tasks = getattr(dataset_meta, "tasks", None)
+    names = list(tasks.sort_values("task_index").index) if tasks is not None else []
+    if config.task_encoder != "table":
+        if len(names) > 1:
+            logging.warning(f"the dataset has {len(names)} tasks and the policy ignores them: pass "
+                            "--policy.task_encoder=table to condition on the task string")  # fmt: skip
+        return
+    if not config.task_names:
+        if not names:
+            raise LatentFBError(
+                "dataset.meta.tasks", "the task strings of a dataset (policy.task_encoder=table)",
+                "no tasks" if dataset_meta is not None else "no dataset metadata",
+                "record each frame's task (LeRobotDataset.add_frame(..., task=...)), pass --policy.task_names, "
+                "or --policy.task_encoder=none",
+            )  # fmt: skip
+        config.task_names = names
+    missing = [n for n in names if n not in config.task_names]
+    if missing:
+        raise LatentFBError("policy.task_names", "every task of the dataset", f"{missing[:3]} not in the table",
+                            "train a new policy on this dataset, or add the tasks to --policy.task_names")  # fmt: skip
 
 
 class LatentFBPolicy(PreTrainedPolicy):
@@ -40,9 +116,10 @@ class LatentFBPolicy(PreTrainedPolicy):
     config_class = LatentFBConfig
     name = "latentfb"
 
-    def __init__(self, config: LatentFBConfig, **kwargs):
+    def __init__(self, config: LatentFBConfig, dataset_meta=None, **kwargs):
         super().__init__(config)
         config.validate_features()
+        resolve_tasks(config, dataset_meta)  # LeRobot's make_policy passes the dataset's metadata here
         self.config = config
         self.model = LatentFB(config)
         self.training_forwards = 0  # training-mode forward calls: the step a non-finite loss names
@@ -100,16 +177,38 @@ class LatentFBPolicy(PreTrainedPolicy):
                 )
             if value.dtype != torch.float32:  # LeRobot's processors give float32; a cast here would hide a bug
                 raise LatentFBError(key, "dtype torch.float32", str(value.dtype), "convert with tensor.float()")
-        sizes = {key: batch[key].shape[0] for key in expected}
+        for key in self.config.image_keys:
+            self._check_image(batch, key)
+        sizes = {key: batch[key].shape[0] for key in [*expected, *self.config.image_keys]}
         if len(set(sizes.values())) > 1:
             raise LatentFBError("batch", "one batch size B for every feature", f"sizes {sizes}",
                                 "stack the same frames for every key")  # fmt: skip
 
+    def _check_image(self, batch: dict[str, Tensor], key: str) -> None:
+        """A camera the policy was trained with: (B, 3, H, W) float32 in the trained size, channels first."""
+        if key not in batch:
+            raise LatentFBError(key, "this camera, which the policy was trained with",
+                                f"keys {sorted(k for k in batch if isinstance(k, str))}",
+                                "feed every camera in config.image_keys (check the env's camera names)")  # fmt: skip
+        value, shape = batch[key], self.config.image_shape
+        if not isinstance(value, Tensor) or value.ndim != 4 or tuple(value.shape[1:]) != shape:
+            found = f"shape {tuple(value.shape)}" if isinstance(value, Tensor) else type(value).__name__
+            channels_last = isinstance(value, Tensor) and value.ndim == 4 and value.shape[-1] == 3
+            raise LatentFBError(
+                key, f"a float image batch of shape (B, {', '.join(map(str, shape))})", found,
+                "channels come first: permute (B, H, W, C) → (B, C, H, W)" if channels_last else
+                f"resize to {shape[1:]} (the policy preprocessor does this when policy.resize_shape is set)",
+            )  # fmt: skip
+        if value.dtype != torch.float32:
+            raise LatentFBError(key, "dtype torch.float32 in [0, 1]", str(value.dtype),
+                                "convert with tensor.float() / 255 (LeRobot's env preprocessing does)")  # fmt: skip
+
     def _check_finite(self, batch: dict[str, Tensor], obs: Tensor) -> None:
         """One check on the concatenated observation (the hot path); the key is found only on failure."""
-        if math.isfinite(obs.sum().item()):  # one reduction; any NaN/inf makes the sum non-finite
+        total = obs.sum() + sum(batch[k].sum() for k in self.config.image_keys)
+        if math.isfinite(total.item()):  # one reduction; any NaN/inf makes the sum non-finite
             return
-        for key in self.config.state_keys:
+        for key in [*self.config.state_keys, *self.config.image_keys]:
             bad = (~torch.isfinite(batch[key])).sum().item()
             if bad:
                 raise LatentFBError(
@@ -135,7 +234,7 @@ class LatentFBPolicy(PreTrainedPolicy):
 
     def _non_finite_loss(self, batch: dict[str, Tensor], terms: dict[str, Tensor], per_sample: Tensor):
         """Name what went non-finite: an input key, else the loss terms, the step and the batch rows."""
-        for key in [*self.config.state_keys, ACTION]:
+        for key in [*self.config.state_keys, *self.config.image_keys, ACTION]:
             bad = (~torch.isfinite(batch[key])).sum().item()
             if bad:
                 raise LatentFBError(key, "finite values in the training batch", f"{bad} NaN/inf entries",
@@ -166,6 +265,8 @@ class LatentFBPolicy(PreTrainedPolicy):
                 self._obs_queue.append(obs)
             self._obs_queue.append(obs)
             obs = torch.stack(list(self._obs_queue), dim=1)  # (B, T, D)
+        if model.images is not None or model.tasks is not None:
+            obs = model.observation(obs, batch)[1]
         h = model.backbone(obs)
         if not cfg.has_skills:
             return model.head.act(h)[0]

@@ -9,6 +9,8 @@ from typing import Any
 import torch
 from lerobot.configs import NormalizationMode
 from lerobot.processor import PolicyAction, PolicyProcessorPipeline, make_default_pre_post_processors
+from lerobot.processor.hil_processor import ImageCropResizeProcessorStep
+from lerobot.processor.normalize_processor import NormalizerProcessorStep
 
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.errors import LatentFBError
@@ -45,6 +47,15 @@ def make_latentfb_pre_post_processors(
     PolicyProcessorPipeline[dict[str, Any], dict[str, Any]],
     PolicyProcessorPipeline[PolicyAction, PolicyAction],
 ]:
-    """rename → batch → device → normalise; unnormalise → cpu (LeRobot's default chain)."""
+    """rename → batch → device → [resize cameras] → normalise; unnormalise → cpu (LeRobot's default chain).
+
+    With `resize_shape`, LeRobot's own ImageCropResizeProcessorStep resizes every camera before the
+    normaliser, so a policy trained on 96² frames runs on an env that renders 480² (the same torchvision
+    resize that `latentfb-collect --image_size` applies when it records).
+    """
     check_stats(config, dataset_stats)
-    return make_default_pre_post_processors(config, dataset_stats, normalizer_device=config.device)
+    pre, post = make_default_pre_post_processors(config, dataset_stats, normalizer_device=config.device)
+    if config.resize_shape is not None and config.image_keys:
+        at = next(i for i, step in enumerate(pre.steps) if isinstance(step, NormalizerProcessorStep))
+        pre.steps.insert(at, ImageCropResizeProcessorStep(resize_size=tuple(config.resize_shape)))
+    return pre, post

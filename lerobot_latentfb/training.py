@@ -34,11 +34,24 @@ def normalised_frames(dataset: LeRobotDataset, preprocess, n_obs_steps: int = 1)
     columns = dataset.hf_dataset.with_format("torch")
     episode_index = np.asarray(dataset.hf_dataset["episode_index"])
     order = np.lexsort((np.asarray(dataset.hf_dataset["frame_index"]), episode_index))
-    normalised = preprocess({k: torch.stack(list(columns[k])).float()[order] for k in keys})
+    videos = [k for k in keys if dataset.meta.features[k]["dtype"] == "video"]
+    if videos:
+        raise LatentFBError(videos[0], "state or image features (frames held in memory)", "a video feature",
+                            "train on this dataset with lerobot-train, which decodes videos per batch")  # fmt: skip
+    images = {k for k in keys if dataset.meta.features[k]["dtype"] == "image"}
+
+    def column(key: str) -> torch.Tensor:  # the torch format decodes images to uint8 (C, H, W); policies get [0, 1]
+        values = torch.stack(list(columns[key]))[order]
+        return values.float() / 255 if key in images else values.float()
+
+    normalised = preprocess({k: column(k) for k in keys})
     frames = {k: normalised[k] for k in keys}  # the pipeline also adds non-tensor bookkeeping entries
+    if dataset.meta.tasks is not None:  # each frame's task string, for task conditioning (unused otherwise)
+        names = dataset.meta.tasks.sort_values("task_index").index.to_numpy()
+        frames["task"] = names[np.asarray(dataset.hf_dataset["task_index"])[order]]
     if n_obs_steps > 1:
         window = torch.from_numpy(history_indices(episode_index[order], n_obs_steps))
-        frames = {k: v[window] if k != "action" else v for k, v in frames.items()}
+        frames = {k: v[window] if k.startswith("observation.") else v for k, v in frames.items()}
     return frames
 
 
@@ -95,7 +108,7 @@ def train_in_memory(
     features = dataset_to_policy_features(dataset.meta.features)
     config.input_features = {k: f for k, f in features.items() if k.startswith("observation.")}
     config.output_features = {"action": features["action"]}
-    policy = LatentFBPolicy(config)
+    policy = LatentFBPolicy(config, dataset_meta=dataset.meta)  # as lerobot-train builds it (task table)
     preprocess, postprocess = make_latentfb_pre_post_processors(config, dataset_stats=dataset.meta.stats)
     frames = normalised_frames(dataset, preprocess, config.n_obs_steps)
     val = normalised_frames(val_dataset, preprocess, config.n_obs_steps) if val_dataset is not None else None
@@ -111,7 +124,7 @@ def train_in_memory(
     best_state, best_step = None, 0
     for step in tqdm(range(1, max_steps + 1), desc=f"train {config.head}", disable=not progress):
         idx = torch.randint(0, n, (batch_size,))
-        batch = {k: v[idx] for k, v in frames.items()}
+        batch = {k: v[idx.numpy()] if k == "task" else v[idx] for k, v in frames.items()}
         loss, info = policy.forward(batch)
         optimizer.zero_grad()
         loss.backward()

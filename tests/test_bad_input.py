@@ -50,8 +50,8 @@ def test_no_action_feature():
         LatentFBPolicy(cfg)
 
 
-def test_no_state_input():
-    cfg = small_config(input_features={"observation.image": PolicyFeature(FeatureType.VISUAL, (3, 8, 8))})
+def test_no_state_or_camera_input():
+    cfg = small_config(input_features={"observation.reward": PolicyFeature(FeatureType.REWARD, (1,))})
     with raises("input_features"):
         LatentFBPolicy(cfg)
 
