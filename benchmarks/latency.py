@@ -74,6 +74,33 @@ def latentfb_policy(head: str) -> LatentFBPolicy:
     return LatentFBPolicy(LatentFBConfig(head=head, device="cpu", input_features=INPUTS, output_features=OUTPUTS))
 
 
+# One 96² camera plus MetaWorld's 4-d agent_pos: the camera target of the images issue (p99 ≤ 10 ms), beside ACT.
+CAMERA_INPUTS = {
+    "observation.state": PolicyFeature(FeatureType.STATE, (4,)),
+    "observation.images.top": PolicyFeature(FeatureType.VISUAL, (3, 96, 96)),
+}
+CAMERA_OUTPUTS = {"action": PolicyFeature(FeatureType.ACTION, (4,))}
+
+
+def camera_latency(calls: int, record) -> list[str]:
+    """Rows for latentfb with each vision backbone and ACT on the same camera; returns the row names."""
+    obs = {"observation.state": torch.randn(1, 4), "observation.images.top": torch.rand(1, 3, 96, 96)}
+    names = []
+    for backbone in ("resnet18", "small_cnn"):
+        config = LatentFBConfig(device="cpu", input_features=CAMERA_INPUTS, output_features=CAMERA_OUTPUTS,
+                                vision_backbone=backbone)  # fmt: skip
+        policy = LatentFBPolicy(config).eval()
+        names.append(f"latentfb 96² camera + state, {backbone}")
+        record(names[-1], "select_action", lambda p=policy: p.select_action(obs), calls, 20)
+    act_config = ACTConfig(device="cpu", input_features=CAMERA_INPUTS, output_features=CAMERA_OUTPUTS,
+                           pretrained_backbone_weights=None)  # fmt: skip  # its default downloads ImageNet weights
+    act = ACTPolicy(act_config).eval()
+    names.append("ACT 96² camera + state (resnet18, random init, LeRobot defaults otherwise)")
+    record(names[-1], "select_action over queue cycles", lambda: act.select_action(obs), 200, 0)
+    record(names[-1], "model call (predict_action_chunk)", lambda: act.predict_action_chunk(obs), 20, 2)
+    return names
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--out", type=Path, default=Path(__file__).with_name("latency.md"))
@@ -110,6 +137,8 @@ def main() -> None:
     record("Diffusion (LeRobot defaults)", "select_action over queue cycles", lambda: diffusion.select_action(obs),
            args.diffusion_cycles * cycle, 0)  # fmt: skip
 
+    camera_rows = camera_latency(args.calls // 4, record)
+
     train_rows = []
     for head in tqdm(HEADS, desc="training steps"):
         policy = latentfb_policy(head).train()
@@ -134,6 +163,7 @@ def main() -> None:
     sps = dict(train_rows)
     sps_lfb, sps_fb = sps["latentfb"], sps["mdn_fb"]
     p50 = {(n, w): v for n, w, v, _, _ in rows}
+    p99 = {(n, w): v for n, w, _, v, _ in rows}
     fb = p50[("latentfb head=latentfb", "select_action")]
     bare = p50[("bare encoder MLP (latentfb)", "trunk + encoder forward")]
     diff_mean = next(mean for n, w, _, _, mean in rows if n.startswith("Diffusion"))
@@ -145,7 +175,8 @@ def main() -> None:
         f"- machine: {platform.node()}, {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
         f"{torch.get_num_threads()} torch thread(s), torch {torch.__version__}, Python {platform.python_version()}",
         f"- commit: {commit}, date: {time.strftime('%Y-%m-%d %H:%M:%S %Z')}",
-        "- batch 1, CPU, inputs: state (25,) + env state (3,), action (3,); latentfb defaults C=20, S=16, 256×256",
+        "- batch 1, CPU, inputs: state (25,) + env state (3,), action (3,); latentfb defaults C=20, S=16, 256×256; "
+        "the camera rows: one 96² camera + a 4-d state, 4-d action (random init)",
         "",
         "| policy | measured call | p50 (ms) | p99 (ms) | mean (ms) |",
         "|---|---|---:|---:|---:|",
@@ -169,6 +200,11 @@ def main() -> None:
         f"- latentfb p50 ≤ 0.2 ms: {fb:.3f} ms → {'met' if fb <= 0.2 else 'NOT met'}",
         f"- latentfb p50 ≤ 2× bare encoder forward ({bare:.3f} ms): ratio {fb / bare:.2f} → "
         f"{'met' if fb <= 2 * bare else 'NOT met'}",
+        *[
+            f"- camera select_action p99 ≤ 10 ms, {name}: {p99[(name, 'select_action')]:.2f} ms → "
+            f"{'met' if p99[(name, 'select_action')] <= 10 else 'NOT met'}"
+            for name in camera_rows[:2]
+        ],
         f"- ≥ 10× faster than Diffusion (its mean per-step cost over queue cycles, {diff_mean:.1f} ms, vs latentfb "
         f"p50): {diff_mean / fb:.0f}× → {'met' if diff_mean >= 10 * fb else 'NOT met'}",
     ]
