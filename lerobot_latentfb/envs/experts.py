@@ -2,18 +2,23 @@
 
 An expert maps the env's flat state (the array LeRobot stores as `observation.state`) to an action.
 `EXPERTS` maps an env type (`--env.type`) to a factory that builds the expert from the env config, so
-other envs' experts (e.g. MetaWorld's shipped `metaworld.policies`) can plug in.
+other envs' experts (e.g. MetaWorld's shipped `metaworld.policies`) can plug in. An expert that needs more
+than the observed state (MetaWorld's camera env observes 4 of its 39 state dims) also has
+`for_env(sub_env) -> Expert`, which `latentfb-collect` calls once per sub-env.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from lerobot.envs.configs import EnvConfig
 
 from lerobot_latentfb.envs.fetch_push import GRIPPER_CLOSED
+from lerobot_latentfb.errors import LatentFBError
 
 Expert = Callable[[np.ndarray], np.ndarray]
 
@@ -88,6 +93,65 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(p - (a + t * ab)))
 
 
+@dataclass
+class MetaWorldExpert:
+    """MetaWorld's shipped scripted policy of each task (LeRobot's `TASK_POLICY_MAPPING`), fed the raw 39-d
+    MetaWorld state, actions clipped to [-1, 1].
+
+    `for_env(sub_env)` binds it to one LeRobot `MetaworldEnv` (`metaworld` or `metaworld_state`) and reads
+    that env's raw state, so it works with the camera env too. Unbound, it acts on a 39-d state of its
+    single task (how latentfb-robustness calls an expert on `metaworld_state`).
+    """
+
+    tasks: list[str]
+    policies: dict[str, Any] = field(init=False)
+
+    def __post_init__(self):
+        from lerobot.envs.metaworld import TASK_POLICY_MAPPING  # metaworld is the optional `sim` extra
+
+        self.policies = {task: TASK_POLICY_MAPPING[task]() for task in self.tasks}
+
+    def __call__(self, state: np.ndarray) -> np.ndarray:
+        if len(self.tasks) != 1 or state.shape != (39,):
+            raise LatentFBError(
+                "expert input",
+                "a 39-d MetaWorld state of a single task",
+                f"shape {state.shape} for tasks {self.tasks}",
+                "use --env.type=metaworld_state with one --env.task, or bind the expert with for_env()",
+            )
+        return self.act(self.tasks[0], state)
+
+    def act(self, task: str, raw_state: np.ndarray) -> np.ndarray:
+        return np.clip(self.policies[task].get_action(raw_state), -1.0, 1.0).astype(np.float32)
+
+    def for_env(self, env: gym.Env) -> Expert:
+        """The expert of `env`'s task; it ignores the observation it is given and reads the raw state."""
+        lerobot_env = env.unwrapped
+        return lambda _obs: self.act(lerobot_env.task, raw_metaworld_state(lerobot_env._env))
+
+
+def raw_metaworld_state(mw_env: Any) -> np.ndarray:
+    """The 39-d observation the MetaWorld env (SawyerXYZEnv) last returned, without stepping it.
+
+    After a step that is `_last_stable_obs` (step returns a copy of it). Reset does not set it, but there
+    `_get_obs()` equals reset's observation: its frame-stacking half is the current frame, as reset sets
+    it. `_get_obs()` is not used after a step because it overwrites that previous-frame half.
+    """
+    return mw_env._get_obs() if mw_env.curr_path_length == 0 else mw_env._last_stable_obs
+
+
+def metaworld_expert(cfg: EnvConfig) -> MetaWorldExpert:
+    """The expert of every task `cfg.task` names (LeRobot's `metaworld` does not know the `mt10` group)."""
+    from lerobot.envs.metaworld import DIFFICULTY_TO_TASKS
+
+    from lerobot_latentfb.envs.metaworld import TASK_GROUPS, resolve_tasks
+
+    groups = TASK_GROUPS if cfg.type == "metaworld_state" else DIFFICULTY_TO_TASKS
+    return MetaWorldExpert([name for names in resolve_tasks(cfg.task, groups).values() for name in names])
+
+
 EXPERTS: dict[str, Callable[[EnvConfig], Expert]] = {
     "fetch_push": lambda cfg: FetchPushExpert(use_gripper=getattr(cfg, "use_gripper", False)),
+    "metaworld": metaworld_expert,
+    "metaworld_state": metaworld_expert,
 }

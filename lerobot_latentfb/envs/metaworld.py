@@ -1,0 +1,152 @@
+"""MetaWorld with its full 39-d state and no rendering: the LeRobot env config `metaworld_state`.
+
+Why this exists: LeRobot's own `--env.type=metaworld` gives a policy only `agent_pos` = the first 4 dims of
+MetaWorld's state (hand position and gripper) plus a 480² camera, and its obs_type="state" raises
+NotImplementedError. A state + language policy needs the object and goal positions, and rendering is what
+makes MetaWorld slow on a CPU (~10 steps/s at 480² against ~1000+ without). `metaworld_state` subclasses
+LeRobot's gym env, changing only the observation (the raw 39-d state as float32 under `agent_pos`, which
+LeRobot's preprocess_observation maps to `observation.state`), so the task description, success,
+termination on success and auto-reset are LeRobot's.
+
+`--env.task` takes what LeRobot's takes (comma-separated task names and difficulty groups of its
+metaworld_config.json) plus the group `mt10` (MetaWorld's MT10 benchmark set).
+"""
+
+from __future__ import annotations
+
+import functools
+from collections import defaultdict
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from lerobot.configs import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig
+from lerobot.envs.metaworld import DIFFICULTY_TO_TASKS, TASK_DESCRIPTIONS, MetaworldEnv
+from lerobot.envs.utils import _LazyAsyncVectorEnv
+from lerobot.utils.constants import ACTION, OBS_STATE
+
+from lerobot_latentfb.errors import LatentFBError
+
+STATE_KEY = "agent_pos"  # raw key that LeRobot's preprocess_observation maps to observation.state
+STATE_DIM = 39
+ACTION_NAMES = ["dx", "dy", "dz", "gripper"]
+MT10 = (
+    "reach-v3",
+    "push-v3",
+    "pick-place-v3",
+    "door-open-v3",
+    "drawer-open-v3",
+    "drawer-close-v3",
+    "button-press-topdown-v3",
+    "peg-insert-side-v3",
+    "window-open-v3",
+    "window-close-v3",
+)
+TASK_GROUPS: dict[str, list[str]] = {**DIFFICULTY_TO_TASKS, "mt10": list(MT10)}
+
+
+def _frame_names(prefix: str) -> list[str]:
+    """MetaWorld's 18-d frame: hand xyz, gripper opening, then position and quaternion of two objects."""
+    names = [*(f"hand_{a}" for a in "xyz"), "gripper_distance"]
+    for obj in ("obj1", "obj2"):  # obj2 is zero-padded in tasks with one object
+        names += [*(f"{obj}_{a}" for a in "xyz"), *(f"{obj}_quat_{i}" for i in range(4))]
+    return [f"{prefix}{n}" for n in names]
+
+
+# The 39-d state: the current frame, the previous frame (MetaWorld's frame stacking) and the goal position.
+STATE_NAMES = [*_frame_names(""), *_frame_names("prev_"), *(f"goal_{a}" for a in "xyz")]
+
+
+def resolve_tasks(task: str | None, groups: dict[str, list[str]] = TASK_GROUPS) -> dict[str, list[str]]:
+    """{group: task names} for a comma-separated list of task names and `groups` keys, as LeRobot's
+    create_metaworld_envs reads it (a task name is its own group); LatentFBError for an unknown name.
+
+    LeRobot accepts a `metaworld-` prefix on task names (its env strips it), so this does too.
+    """
+    items = [t.strip() for t in (task or "").split(",") if t.strip()]
+    resolved = {item: groups.get(item, [item.replace("metaworld-", "")]) for item in items}
+    unknown = [name for names in resolved.values() for name in names if name not in TASK_DESCRIPTIONS]
+    if not items or unknown:
+        raise LatentFBError(
+            "env.task",
+            f"comma-separated MetaWorld task names (e.g. push-v3) or groups {sorted(groups)}",
+            repr(task) if not items else f"unknown task(s) {unknown}",
+            "pass --env.task=push-v3 or --env.task=mt10",
+        )
+    return resolved
+
+
+class MetaworldStateEnv(MetaworldEnv):
+    """LeRobot's MetaWorld gym env with the full 39-d float32 state under `agent_pos` and no camera."""
+
+    def __init__(self, task: str):
+        # obs_type="state" raises in LeRobot's __init__; its pixel observation space is replaced below.
+        super().__init__(task=task, obs_type="pixels_agent_pos", render_mode="rgb_array")
+        self.obs_type = "state"
+        self.observation_space = gym.spaces.Dict(
+            {STATE_KEY: gym.spaces.Box(-np.inf, np.inf, shape=(STATE_DIM,), dtype=np.float32)}
+        )
+
+    def _ensure_env(self) -> None:
+        super()._ensure_env()
+        disable_shadows(self._env.model)  # render() still works on demand (lerobot-eval's videos)
+
+    def _format_raw_obs(self, raw_obs: np.ndarray) -> dict[str, np.ndarray]:
+        return {STATE_KEY: np.asarray(raw_obs, dtype=np.float32)}
+
+
+def disable_shadows(model: Any) -> None:
+    """Software (EGL/llvmpipe) rendering spends most of its time on MuJoCo's 4096² shadow map and
+    multisampling: turning both off took MetaWorld at 480² from 1.6 to 15 steps/s. Must run before the first
+    render, which creates the GL context from these settings. It changes the pixels (no shadows, no
+    anti-aliasing), so frames rendered this way differ from lerobot-eval's default ones."""
+    model.vis.quality.shadowsize = 0
+    model.vis.quality.offsamples = 0
+
+
+def create_state_envs(task: str, n_envs: int, use_async: bool) -> dict[str, dict[int, gym.vector.VectorEnv]]:
+    """{group: {task_id: VectorEnv of n_envs MetaworldStateEnv}}, mirroring LeRobot's create_metaworld_envs
+    (which hard-codes its own env class): sync envs, or a lazily started AsyncVectorEnv per task."""
+    if n_envs < 1:
+        raise LatentFBError("n_envs", "an integer >= 1", str(n_envs), "pass --eval.batch_size=1 or more")
+    out: dict[str, dict[int, gym.vector.VectorEnv]] = defaultdict(dict)
+    for group, names in resolve_tasks(task).items():
+        for task_id, name in enumerate(names):
+            # A partial of a class pickles by reference into forkserver workers.
+            fns = [functools.partial(MetaworldStateEnv, task=name) for _ in range(n_envs)]
+            lazy_async = use_async and n_envs > 1
+            out[group][task_id] = _LazyAsyncVectorEnv(fns) if lazy_async else gym.vector.SyncVectorEnv(fns)
+    return dict(out)
+
+
+@EnvConfig.register_subclass("metaworld_state")
+@dataclass
+class MetaworldStateEnvConfig(EnvConfig):
+    """`--env.type=metaworld_state`: MetaWorld tasks with the full 39-d state, 4-d actions, no rendering."""
+
+    task: str | None = "push-v3"
+    fps: int = 80  # LeRobot's metaworld config and env metadata
+    features: dict[str, PolicyFeature] = field(
+        default_factory=lambda: {
+            ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(len(ACTION_NAMES),)),
+            STATE_KEY: PolicyFeature(type=FeatureType.STATE, shape=(STATE_DIM,)),
+        }
+    )
+    features_map: dict[str, str] = field(default_factory=lambda: {ACTION: ACTION, STATE_KEY: OBS_STATE})
+
+    def __post_init__(self):
+        resolve_tasks(self.task)
+
+    @property
+    def feature_names(self) -> dict[str, list[str]]:
+        """Per-dimension names for the dataset features (keys as in `features_map` values)."""
+        return {OBS_STATE: list(STATE_NAMES), ACTION: list(ACTION_NAMES)}
+
+    @property
+    def gym_kwargs(self) -> dict[str, Any]:
+        return {}
+
+    def create_envs(self, n_envs: int, use_async_envs: bool = False) -> dict[str, dict[int, gym.vector.VectorEnv]]:
+        return create_state_envs(self.task, n_envs, use_async_envs)
