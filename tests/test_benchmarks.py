@@ -1,0 +1,67 @@
+"""latentfb-bench's registry: every benchmark through the one command; the old scripts name it; bad names error."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from lerobot_latentfb.benchmarks import BENCHMARKS, get_benchmark
+from lerobot_latentfb.errors import LatentFBError
+from lerobot_latentfb.scripts.bench import BenchConfig, main, run
+
+ROOT = Path(__file__).parents[1]
+
+
+def test_registry_presets_and_default_folders():
+    assert set(BENCHMARKS) >= {"fetchpush", "skills", "writing"}
+    for name, benchmark in BENCHMARKS.items():
+        assert benchmark.default_preset in benchmark.presets, name
+    assert get_benchmark("fetchpush").output_dir("quick") == Path("benchmarks/fetchpush/quick")
+    assert get_benchmark("fetchpush").results_file("study") == "study.json"
+    for name in ("skills", "writing"):  # the committed results are the default preset's
+        assert get_benchmark(name).output_dir("default") == Path("benchmarks") / name
+        assert {"default", "tiny"} <= set(get_benchmark(name).presets)
+
+
+def test_unknown_benchmark_or_preset_lists_the_known_ones(capsys):
+    with pytest.raises(LatentFBError, match=r"benchmark: expected one of \['fetchpush', 'skills', 'writing'"):
+        run(BenchConfig(benchmark="nope"))
+    with pytest.raises(LatentFBError, match=r"preset: expected one of \['default', 'tiny'\] for --benchmark=skills"):
+        run(BenchConfig(benchmark="skills", preset="quick"))
+    with pytest.raises(SystemExit, match="error: preset: .*'study_tiny'.*Fix: pass --preset=quick"):
+        main(["--preset=nope"])
+
+
+@pytest.mark.parametrize("name", ["skills", "writing"])
+def test_old_scripts_name_the_new_command(name):
+    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / name / "run.py")], capture_output=True,
+                            text=True, timeout=60)  # fmt: skip
+    assert result.returncode == 1
+    assert f"latentfb-bench --benchmark={name} --preset=default" in result.stderr
+
+
+@pytest.mark.parametrize("name", ["skills", "writing"])
+def test_tiny_preset_through_the_command_and_report_only(name, tmp_path, capsys):
+    out, work = tmp_path / "out", tmp_path / "work"
+    args = [f"--benchmark={name}", "--preset=tiny", f"--output_dir={out}", f"--work_dir={work}"]
+    main(args)
+    result = json.loads((out / "results.json").read_text())
+    assert result["benchmark"] == name and result["preset"] == "tiny"
+    assert {"command", "commit", "machine", "wall_seconds"} <= set(result)  # the shared provenance
+    md = (out / "RESULTS.md").read_text()
+    assert md.count("- command: `") == 1 and "- commit: " in md and "wall time: " in md and "- machine: " in md
+    if name == "skills":
+        assert set(result["results"]) == {"MDN(20)", "LatentFB(20)"}
+    else:
+        assert set(result["results"]) == set(result["preset_config"]["letters"]) and (out / "results.png").is_file()
+        assert all(set(r["policies"]) == {"MDN", "LatentFB"} for r in result["results"].values())
+    # Re-render from results.json: the same tables, a line saying so, nothing run.
+    main([*args, "--report_only=true"])
+    again = (out / "RESULTS.md").read_text()
+    assert "re-rendered from results.json" in again
+    assert [line for line in again.splitlines() if line.startswith("|")] == [
+        line for line in md.splitlines() if line.startswith("|")
+    ]
+    capsys.readouterr()
