@@ -11,7 +11,6 @@ On the writing env, `--noise_keys='[observation.state]'` perturbs the pen positi
 token. Writes frechet.json, frechet.md and frechet.png into --output_dir.
 """
 
-import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,26 +22,20 @@ from lerobot_latentfb.evaluation.frechet_report import write_frechet_report
 from lerobot_latentfb.evaluation.latent_frechet import evaluate_latent_frechet
 from lerobot_latentfb.scripts.analysis_args import DatasetArgs
 from lerobot_latentfb.scripts.cli import lerobot_main
+from lerobot_latentfb.scripts.robustness import RolloutFlags, report
 
 
-@dataclass
-class FrechetConfig:
-    """Flags of latentfb-frechet (LeRobot style: --env.type=..., lists as '[a,b]')."""
+@dataclass(kw_only=True)
+class FrechetConfig(RolloutFlags):
+    """Flags of latentfb-frechet (LeRobot style: --env.type=..., lists as '[a,b]'; the shared ones: RolloutFlags)."""
 
     env: EnvConfig  # any single-task LeRobot env type: --env.type=writing | fetch_push ...
     dataset: DatasetArgs  # the demos the policies were trained on
-    policy_paths: list[str] = field(default_factory=list)  # latentfb skill-head checkpoints
-    policy_names: list[str] | None = None  # report labels, one per path (default: run folder names)
     noise_scales: list[float] = field(default_factory=lambda: [0.0, 0.1, 0.2])  # observation σ, × training std
     plant_noise_scales: list[float] = field(default_factory=lambda: [0.0, 0.1, 0.2])  # action σ, × action std
-    noise_keys: list[str] | None = None  # observation keys to perturb (default: all state/env-state inputs)
     demo_task: str | None = None  # default: the env's task if the dataset has it (writing: the letter), else all
     hold_demo_end: bool = False  # extend demos that end at rest to the rollout length
     n_episodes: int = 10  # per scale, the same seeds at every scale and for every policy
-    seed: int = 1000
-    batch_size: int = 10
-    use_async_envs: bool = False
-    device: str | None = None
     output_dir: Path = Path("outputs/frechet")
 
 
@@ -55,20 +48,11 @@ def run(cfg: FrechetConfig) -> dict:
         cfg.dataset.root,
         cfg.noise_scales,
         cfg.plant_noise_scales,
-        policy_names=cfg.policy_names,
-        n_episodes=cfg.n_episodes,
-        seed=cfg.seed,
-        noise_keys=cfg.noise_keys,
         demo_task=cfg.demo_task,
         hold_demo_end=cfg.hold_demo_end,
-        batch_size=cfg.batch_size,
-        use_async_envs=cfg.use_async_envs,
-        device=cfg.device,
+        **cfg.rollout_kwargs(),
     )
-    paths = write_frechet_report(result, cfg.output_dir)
-    logging.info("Wrote %s", ", ".join(str(p) for p in paths.values()))
-    print(paths["md"].read_text())
-    return result
+    return report(result, write_frechet_report, cfg.output_dir)
 
 
 def main() -> None:
