@@ -1,6 +1,10 @@
 """Shared fixtures: small policy configs and a tiny dataset of a known switching system."""
 
+import json
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 import torch
@@ -39,6 +43,16 @@ def small_config(
     )
     kwargs.update(overrides)
     return LatentFBConfig(**kwargs)
+
+
+def lerobot_eval(ckpt: Path, output_dir: Path, *flags: str, timeout: int = 600) -> dict:
+    """A real `lerobot-eval` subprocess on CPU with sync envs; returns its eval_info.json."""
+    cmd = [str(Path(sys.executable).with_name("lerobot-eval")), f"--policy.path={ckpt}", "--policy.device=cpu",
+           "--eval.use_async_envs=false", f"--output_dir={output_dir}", *flags]  # fmt: skip
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "egl"}
+    result = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return json.loads((output_dir / "eval_info.json").read_text())
 
 
 def small_policy(head: str = "latentfb", **overrides) -> LatentFBPolicy:

@@ -1,6 +1,5 @@
 """Real `lerobot-train` subprocesses on a local LeRobotDataset; checkpoints load through LeRobot's factory."""
 
-import json
 import os
 import subprocess
 import sys
@@ -8,6 +7,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from conftest import lerobot_eval
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
@@ -66,14 +66,7 @@ def test_lerobot_eval_runs_a_trained_policy_on_the_fetch_push_env(tmp_path):
     train = lerobot_train(data, tmp_path / "run", "--dataset.repo_id=local/fetch_push", "--policy.n_skills=4")
     assert train.returncode == 0, train.stderr[-3000:]
     ckpt = tmp_path / "run" / "checkpoints" / "last" / "pretrained_model"
-    cmd = [
-        str(bin_dir / "lerobot-eval"), f"--policy.path={ckpt}", "--policy.device=cpu", "--env.type=fetch_push",
-        "--eval.n_episodes=2", "--eval.batch_size=2", "--eval.use_async_envs=false",
-        f"--output_dir={tmp_path / 'eval'}",
-    ]  # fmt: skip
-    result = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
-    assert result.returncode == 0, result.stderr[-3000:]
-    info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
+    info = lerobot_eval(ckpt, tmp_path / "eval", "--env.type=fetch_push", "--eval.n_episodes=2", "--eval.batch_size=2")
     assert info["overall"]["n_episodes"] == 2 and 0.0 <= info["overall"]["pc_success"] <= 100.0
     assert list(info["per_group"]) == ["fetch_push"]
 

@@ -23,7 +23,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_IMAGE, OBS_IMAGES, OBS_STATE
 from tqdm import tqdm
 
-from lerobot_latentfb.datasets.writer import check_new_root, write_frames
+from lerobot_latentfb.datasets.writer import write_frames
 from lerobot_latentfb.envs.experts import EXPERTS, Expert
 from lerobot_latentfb.errors import LatentFBError
 
@@ -274,10 +274,8 @@ def write_dataset(
     """
     frames = (({**e.observations, ACTION: e.actions}, e.task) for e in episodes)
     image_features = _image_features(episodes)
-    if not image_features:
-        return write_frames(root, repo_id, env_cfg.fps, dataset_features(env_cfg), frames, progress)
     features = {**dataset_features(env_cfg), **image_features}
-    return _write_keeping_dtypes(check_new_root(root), repo_id, env_cfg.fps, features, frames, progress)
+    return write_frames(root, repo_id, env_cfg.fps, features, frames, progress)
 
 
 def _image_features(episodes: list[Episode]) -> dict[str, dict]:
@@ -288,19 +286,3 @@ def _image_features(episodes: list[Episode]) -> dict[str, dict]:
         for key, value in first.items()
         if key == OBS_IMAGE or key.startswith(f"{OBS_IMAGES}.")
     }
-
-
-def _write_keeping_dtypes(
-    root: Path, repo_id: str, fps: int, features: dict[str, dict], frames, progress: bool
-) -> LeRobotDataset:
-    """`writer.write_frames` without its float32 cast, which would turn uint8 frames into floats in [0, 255]
-    that LeRobot's image writer rejects."""
-    dataset = LeRobotDataset.create(repo_id, fps, features, root=root, use_videos=False)
-    try:
-        for arrays, task in tqdm(frames, desc="writing episodes", disable=not progress):
-            for t in range(len(arrays[ACTION])):
-                dataset.add_frame({**{k: v[t] for k, v in arrays.items()}, "task": task})
-            dataset.save_episode()
-    finally:
-        dataset.finalize()
-    return dataset

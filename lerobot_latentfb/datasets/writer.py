@@ -40,15 +40,20 @@ def write_frames(
     episodes: Iterable[tuple[dict[str, np.ndarray], str]],
     progress: bool = False,
 ) -> LeRobotDataset:
-    """Each episode is ({feature key: (T, ...) array}, task text). `root` must not exist yet."""
+    """Each episode is ({feature key: (T, ...) array}, task text). `root` must not exist yet.
+
+    Vectors are stored as float32; camera frames (dtype "image") stay uint8 HWC, as LeRobot's image writer wants.
+    """
     root = check_new_root(root)
+    images = {k for k, f in features.items() if f["dtype"] == "image"}
     dataset = None
     try:
         for frames, task in tqdm(episodes, desc="writing episodes", disable=not progress):
             if dataset is None:
                 dataset = LeRobotDataset.create(repo_id, fps, features, root=root, use_videos=False)
             for t in range(len(next(iter(frames.values())))):
-                dataset.add_frame({**{k: v[t].astype(np.float32) for k, v in frames.items()}, "task": task})
+                row = {k: v[t] if k in images else v[t].astype(np.float32) for k, v in frames.items()}
+                dataset.add_frame({**row, "task": task})
             dataset.save_episode()
     finally:
         if dataset is not None:

@@ -81,6 +81,7 @@ def encode_episodes(
     order = np.lexsort((np.asarray(hf["frame_index"]), episode_index))
     columns = {key: value[order] for key, value in columns.items()}
     episode_index, task_index = episode_index[order], np.asarray(hf["task_index"])[order]
+    tasks = {int(i): str(t) for t, i in zip(dataset.meta.tasks.index, dataset.meta.tasks["task_index"], strict=True)}
 
     inputs = columns
     if config.n_obs_steps > 1:  # a history policy reads each frame with its n_obs_steps − 1 predecessors
@@ -90,6 +91,8 @@ def encode_episodes(
     starts = range(0, len(episode_index), batch_size)
     for start in tqdm(starts, desc=f"inferring skills ({source})", disable=not progress):
         batch = {key: torch.from_numpy(value[start : start + batch_size]) for key, value in inputs.items()}
+        if config.uses_task:  # a task-conditioned policy reads each frame's task string
+            batch["task"] = [tasks[int(i)] for i in task_index[start : start + batch_size]]
         batch = checkpoint.preprocessor(batch)
         inference = policy.infer_skills(batch, use_actions=source == "posterior")
         z.append(inference.z.cpu().numpy())
@@ -97,7 +100,6 @@ def encode_episodes(
         actions.append(batch[ACTION].cpu().numpy())
     z, skills, actions = np.concatenate(z), np.concatenate(skills), np.concatenate(actions)
 
-    tasks = {int(i): str(t) for t, i in zip(dataset.meta.tasks.index, dataset.meta.tasks["task_index"], strict=True)}
     states = np.concatenate([columns[k] for k in config.state_keys], axis=1)
     episodes = []
     for e in np.unique(episode_index):
