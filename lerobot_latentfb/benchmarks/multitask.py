@@ -52,12 +52,13 @@ class Preset:
     tasks: str = "mt10"  # --env.task of metaworld_state
     demos: int = 50  # training demos attempted per task (LIBERO-GOAL has 50 per task); failures are dropped
     held_out: int = 5  # held-out demos per task: the plateau and the skill statistics
-    seeds: tuple[int, ...] = (0, 1, 2)  # training seeds per head
+    seeds: tuple[int, ...] = (0, 1, 2)  # training seeds of LatentFB and MDN (BC, the reference row: the first)
     # Evaluation episodes per task, training seed and σ: one vector-env batch. MetaWorld episodes run to LeRobot's
     # 500-step limit unless solved, and a batch runs until its slowest episode ends; 10 × 3 seeds gives 30 per
     # (head, task) and 300 per head pooled over the tasks, which is what the comparisons are made on.
     episodes: int = 10
     scales: tuple[float, ...] = (0.0, 0.15, 0.3)  # observation-noise σ grid
+    episode_length: int = 500  # evaluation step limit (LeRobot's metaworld env runs 500)
     batch_size: int = 256
     plateau: Plateau = field(default_factory=lambda: Plateau(min_steps=3000, max_steps=20000))
     workers: int = 2
@@ -65,9 +66,10 @@ class Preset:
 
 PRESETS = {
     "default": Preset(),  # the committed benchmarks/multitask results
+    # The pipeline in about a minute (tests): two tasks, a few training steps, 30-step episodes.
     "tiny": Preset(tasks="reach-v3,button-press-topdown-v3", demos=2, held_out=1, seeds=(0,), episodes=2,
-                   scales=(0.0, 0.2), batch_size=32, plateau=Plateau(eval_every=5, patience=1, min_steps=5,
-                                                                     max_steps=10), workers=1),  # the pipeline, fast
+                   scales=(0.0, 0.2), episode_length=30, batch_size=32, workers=1,
+                   plateau=Plateau(eval_every=5, patience=1, min_steps=5, max_steps=10)),
 }  # fmt: skip
 
 
@@ -102,7 +104,8 @@ def eval_job(ckpt: Path, name: str, preset: Preset, reference: Path, out: Path) 
     if out.is_file():
         return json.loads(out.read_text())
     torch.set_num_threads(1)
-    result = evaluate_robustness([ckpt], MetaworldStateEnvConfig(task=preset.tasks), list(preset.scales),
+    env = MetaworldStateEnvConfig(task=preset.tasks, episode_length=preset.episode_length)
+    result = evaluate_robustness([ckpt], env, list(preset.scales),
                                  policy_names=[name], n_episodes=preset.episodes, seed=EVAL_SEED, batch_size=10,
                                  device="cpu", progress=False, reference_stats=reference)  # fmt: skip
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -141,7 +144,10 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
     data = work_dir / f"{preset.tasks.replace(',', '+')}_{preset.demos}x{preset.held_out}"
     train_root = collect_demos(data / "train", preset.tasks, preset.demos, TRAIN_SEED)
     val_root = collect_demos(data / "val", preset.tasks, preset.held_out, VAL_SEED)
-    models = [(label, head, seed) for label, head in HEADS.items() for seed in preset.seeds]
+    # BC is a reference row: one training seed (the comparison the targets ask about is LatentFB vs MDN)
+    models = [
+        (label, head, seed) for label, head in HEADS.items() for seed in preset.seeds[: 1 if head == "bc" else None]
+    ]
     ckpts = run_jobs(train_job, [(head, seed, train_root, val_root, preset, data / "train_runs" / f"{label}_s{seed}")
                                  for label, head, seed in models], preset.workers, launcher, "train")  # fmt: skip
     cache = data / "eval" / f"{EVAL_SEED}_{preset.episodes}x{'-'.join(map(str, preset.scales))}"
@@ -155,6 +161,7 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
     arms = {label: np.stack(runs) for label, runs in outcomes.items()}  # (seeds, tasks, σ, episodes)
     pooled = {label: a.transpose(0, 2, 1, 3).reshape(a.shape[0], a.shape[2], -1) for label, a in arms.items()}
     result = {
+        "benchmark": "multitask",
         "preset": preset_name,
         "settings": {**asdict(preset), "heads": HEADS, "model": MODEL, "eval_seed": EVAL_SEED},
         "tasks": tasks,
@@ -190,12 +197,12 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
     """RESULTS.md and skill_usage.png from results.json alone."""
     settings, tasks, scales = result["settings"], result["tasks"], result["settings"]["scales"]
     arms = {label: np.array(s, dtype=bool) for label, s in result["success"].items()}  # (seeds, tasks, σ, ep)
-    n_seeds, _, _, n_ep = next(iter(arms.values())).shape
+    n_ep = next(iter(arms.values())).shape[-1]
     lines = ["# Multi-task MetaWorld (MT10): one policy per head, state + task string", "", *header(result), "",
              f"- tasks: {len(tasks)} ({settings['tasks']}); demos: {result['demos']['train']} training, "
-             f"{result['demos']['held_out']} held-out (successful expert episodes); {n_seeds} training seeds per "
-             f"head; {n_ep} episodes per task, seed and σ (episode seeds {settings['eval_seed']}…, the same for "
-             "every head)",
+             f"{result['demos']['held_out']} held-out (successful expert episodes); training seeds "
+             f"{', '.join(f'{label} {len(a)}' for label, a in arms.items())}; {n_ep} episodes per task, seed and σ "
+             f"(episode seeds {settings['eval_seed']}…, the same for every head)",
              "- noise: Gaussian on the whole 39-d state, σ × the clean training demos' per-dimension std",
              "", "## Table I: success at σ = 0, per task (pooled over seeds; Wilson 95% CI)", "",
              "| task | " + " | ".join(arms) + " |", "|---|" + "---:|" * len(arms)]  # fmt: skip
@@ -209,7 +216,7 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
     means = {label: a[:, :, 0].mean() for label, a in arms.items()}
     lines.append("| **average** | " + " | ".join(f"**{pct(m)}**" for m in means.values()) + " |")
     aucs = {label: np.mean([[robustness_auc(scales, a[s, k].mean(-1)) for k in range(len(tasks))]
-                            for s in range(n_seeds)], axis=0) for label, a in arms.items()}  # fmt: skip
+                            for s in range(len(a))], axis=0) for label, a in arms.items()}  # fmt: skip
     lines += [
         "",
         f"## Table II: robustness AUC over σ ∈ {scales} (percent; mean over seeds)",

@@ -78,20 +78,42 @@ def resolve_tasks(task: str | None, groups: dict[str, list[str]] = TASK_GROUPS) 
     return resolved
 
 
+@functools.cache
+def mt1_benchmark(task: str) -> Any:
+    """`metaworld.MT1(task, seed=42)`, which LeRobot's env builds anew for every env it makes: it samples 50 task
+    variations and takes seconds, while the env itself takes a fraction of one. It is deterministic (seed 42), so
+    one per process and task serves every env; evaluations build a vector env per task and noise scale."""
+    import metaworld
+
+    return metaworld.MT1(task, seed=42)
+
+
 class MetaworldStateEnv(MetaworldEnv):
     """LeRobot's MetaWorld gym env with the full 39-d float32 state under `agent_pos` and no camera."""
 
-    def __init__(self, task: str):
+    def __init__(self, task: str, episode_length: int = 500):
         # obs_type="state" raises in LeRobot's __init__; its pixel observation space is replaced below.
         super().__init__(task=task, obs_type="pixels_agent_pos", render_mode="rgb_array")
+        self._max_episode_steps = episode_length  # what lerobot-eval's rollout reads as its step limit
         self.obs_type = "state"
         self.observation_space = gym.spaces.Dict(
             {STATE_KEY: gym.spaces.Box(-np.inf, np.inf, shape=(STATE_DIM,), dtype=np.float32)}
         )
 
     def _ensure_env(self) -> None:
-        super()._ensure_env()
-        disable_shadows(self._env.model)  # render() still works on demand (lerobot-eval's videos)
+        """LeRobot's `_ensure_env` line for line, but with the MT1 benchmark of the task built once per process."""
+        if self._env is not None:
+            return
+        mt1 = mt1_benchmark(self._env_name)
+        env = mt1.train_classes[self._env_name](render_mode="rgb_array", camera_name=self.camera_name)
+        env.set_task(mt1.train_tasks[0])
+        if self.camera_name == "corner2":
+            env.model.cam_pos[2] = [0.75, 0.075, 0.7]
+        env.reset()
+        env._freeze_rand_vec = False  # as LeRobot: reset(seed) randomises the object and goal positions
+        env.seeded_rand_vec = True
+        disable_shadows(env.model)  # render() still works on demand (lerobot-eval's videos)
+        self._env = env
 
     def _format_raw_obs(self, raw_obs: np.ndarray) -> dict[str, np.ndarray]:
         return {STATE_KEY: np.asarray(raw_obs, dtype=np.float32)}
@@ -106,7 +128,9 @@ def disable_shadows(model: Any) -> None:
     model.vis.quality.offsamples = 0
 
 
-def create_state_envs(task: str, n_envs: int, use_async: bool) -> dict[str, dict[int, gym.vector.VectorEnv]]:
+def create_state_envs(
+    task: str, n_envs: int, use_async: bool, episode_length: int = 500
+) -> dict[str, dict[int, gym.vector.VectorEnv]]:
     """{group: {task_id: VectorEnv of n_envs MetaworldStateEnv}}, mirroring LeRobot's create_metaworld_envs
     (which hard-codes its own env class): sync envs, or a lazily started AsyncVectorEnv per task."""
     if n_envs < 1:
@@ -115,7 +139,9 @@ def create_state_envs(task: str, n_envs: int, use_async: bool) -> dict[str, dict
     for group, names in resolve_tasks(task).items():
         for task_id, name in enumerate(names):
             # A partial of a class pickles by reference into forkserver workers.
-            fns = [functools.partial(MetaworldStateEnv, task=name) for _ in range(n_envs)]
+            fns = [
+                functools.partial(MetaworldStateEnv, task=name, episode_length=episode_length) for _ in range(n_envs)
+            ]
             lazy_async = use_async and n_envs > 1
             out[group][task_id] = _LazyAsyncVectorEnv(fns) if lazy_async else gym.vector.SyncVectorEnv(fns)
     return dict(out)
@@ -128,6 +154,9 @@ class MetaworldStateEnvConfig(EnvConfig):
 
     task: str | None = "push-v3"
     fps: int = 80  # LeRobot's metaworld config and env metadata
+    # Step limit of an episode. 500 is what LeRobot's metaworld env runs (MetaWorld's max_path_length; its config's
+    # own episode_length field is not read by the env). Shorter limits are for smoke runs.
+    episode_length: int = 500
     features: dict[str, PolicyFeature] = field(
         default_factory=lambda: {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(len(ACTION_NAMES),)),
@@ -138,6 +167,9 @@ class MetaworldStateEnvConfig(EnvConfig):
 
     def __post_init__(self):
         resolve_tasks(self.task)
+        if not isinstance(self.episode_length, int) or not 1 <= self.episode_length <= 500:
+            raise LatentFBError("env.episode_length", "an integer in [1, 500] (MetaWorld stops every episode at 500)",
+                                repr(self.episode_length), "pass --env.episode_length=500")  # fmt: skip
 
     @property
     def feature_names(self) -> dict[str, list[str]]:
@@ -149,4 +181,4 @@ class MetaworldStateEnvConfig(EnvConfig):
         return {}
 
     def create_envs(self, n_envs: int, use_async_envs: bool = False) -> dict[str, dict[int, gym.vector.VectorEnv]]:
-        return create_state_envs(self.task, n_envs, use_async_envs)
+        return create_state_envs(self.task, n_envs, use_async_envs, self.episode_length)

@@ -6,6 +6,7 @@
     latentfb-bench --preset=study   # the powered study (tuning, plateau training, paired inference): STUDY.md
     latentfb-bench --benchmark=skills --preset=default    # benchmarks/skills: skill statistics and stability
     latentfb-bench --benchmark=writing --preset=default   # benchmarks/writing: synthetic letters, latent Fréchet
+    latentfb-bench --benchmark=multitask --preset=default # benchmarks/multitask: MetaWorld MT10, one policy per head
 
 The benchmarks and their presets are `lerobot_latentfb.benchmarks.BENCHMARKS`. Writes the results JSON, the
 report and its PNGs into --output_dir (default: the benchmark's folder for the preset, e.g.
@@ -24,7 +25,7 @@ from lerobot_latentfb.scripts.cli import guarded, parse
 
 @dataclass
 class BenchConfig:
-    benchmark: str = "fetchpush"  # fetchpush | skills | writing
+    benchmark: str = "fetchpush"  # fetchpush | skills | writing | multitask
     preset: str | None = None  # default: the benchmark's (fetchpush: quick; skills, writing: default)
     output_dir: Path | None = None  # default: the benchmark's for the preset (benchmarks/<benchmark>/...)
     work_dir: Path | None = None  # datasets + checkpoints; default outputs/bench/<benchmark>

@@ -1,0 +1,33 @@
+"""latentfb-bench --benchmark=multitask: the MetaWorld multi-task pipeline end to end at its tiny preset."""
+
+import json
+
+import numpy as np
+import pytest
+
+from lerobot_latentfb.benchmarks.multitask import HEADS, PRESETS
+from lerobot_latentfb.scripts.bench import main
+
+
+@pytest.mark.slow
+def test_tiny_multitask_preset_through_the_command(tmp_path, capsys):
+    out, work = tmp_path / "out", tmp_path / "work"
+    args = ["--benchmark=multitask", "--preset=tiny", f"--output_dir={out}", f"--work_dir={work}"]
+    main(args)
+    result = json.loads((out / "results.json").read_text())
+    preset = PRESETS["tiny"]
+    assert result["tasks"] == preset.tasks.split(",")  # MetaWorld names, not the vector-env labels
+    for label in HEADS:  # [seed][task][σ][episode]: every head on the same episodes
+        assert np.array(result["success"][label]).shape == (1, 2, len(preset.scales), preset.episodes)
+    skill_models = {f"{label}_s0" for label, head in HEADS.items() if head != "bc"}
+    assert set(result["skills"]) == skill_models
+    # the task table is the dataset's: the checkpoints were conditioned on both task strings
+    ckpt = work / "reach-v3+button-press-topdown-v3_2x1" / "train_runs" / "LatentFB_s0" / "pretrained_model"
+    assert len(json.loads((ckpt / "config.json").read_text())["task_names"]) == 2
+    md = (out / "RESULTS.md").read_text()
+    for section in ("## Table I", "## Table II", "## Paired comparisons with MDN", "## Table III", "## Targets"):
+        assert section in md
+    assert (out / "skill_usage.png").is_file()
+    main([*args, "--report_only=true"])  # re-rendered from results.json alone
+    assert "re-rendered from results.json" in (out / "RESULTS.md").read_text()
+    capsys.readouterr()
