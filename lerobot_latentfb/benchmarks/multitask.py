@@ -204,6 +204,7 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
              f"{', '.join(f'{label} {len(a)}' for label, a in arms.items())}; {n_ep} episodes per task, seed and σ "
              f"(episode seeds {settings['eval_seed']}…, the same for every head)",
              "- noise: Gaussian on the whole 39-d state, σ × the clean training demos' per-dimension std",
+             *training_lines(result["training"], settings["plateau"]["max_steps"]),
              "", "## Table I: success at σ = 0, per task (pooled over seeds; Wilson 95% CI)", "",
              "| task | " + " | ".join(arms) + " |", "|---|" + "---:|" * len(arms)]  # fmt: skip
     for k, task in enumerate(tasks):
@@ -244,12 +245,15 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
                      f"{auc['verdict']} | {pct(s0['difference'])} [{pct(s0['low'])}, {pct(s0['high'])}] | "
                      f"{s0['verdict']} |")  # fmt: skip
     lines += ["", "## Table III: skills on the held-out demos (skill posterior q(δ|z,u))", "",
-              "| model | skills used per episode | skill duration (steps) | transition fraction | skills used overall "
-              "| skills shared by ≥ 2 tasks |", "|---|---:|---:|---:|---:|---:|"]  # fmt: skip
+              "Skill duration is the mean run length over the episode length (1/R, §IV-A.3); Table III's numbers fit "
+              "the stay fraction (1 − transition fraction), so both are given.", "",
+              "| model | skills used per episode | skill duration (1/R) | stay fraction | transition fraction | "
+              "skills used overall | skills shared by ≥ 2 tasks |", "|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
     for name, s in result["skills"].items():
         e = s["per_episode_mean_std"]
         lines.append(f"| {name} | {e['skills_used'][0]:.2f} ± {e['skills_used'][1]:.2f} | "
-                     f"{e['skill_duration'][0]:.1f} ± {e['skill_duration'][1]:.1f} | "
+                     f"{e['skill_duration'][0]:.3f} ± {e['skill_duration'][1]:.3f} | "
+                     f"{e['stay_fraction'][0]:.3f} ± {e['stay_fraction'][1]:.3f} | "
                      f"{e['transition_fraction'][0]:.3f} ± {e['transition_fraction'][1]:.3f} | "
                      f"{len(s['skills_used_overall'])} | {s['shared_skills']} |")  # fmt: skip
     lines += ["", "## Targets (computed from the tables above)", *targets(means, comparison, result["skills"]), "",
@@ -258,6 +262,18 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
     path = output_dir / "RESULTS.md"
     path.write_text("\n".join(lines))
     return path
+
+
+def training_lines(training: dict[str, Any], cap: int) -> list[str]:
+    """Where each model stopped: a model at the step cap was still improving on the held-out demos, and a
+    comparison among capped models favours the faster learner, so the report says which they are, in bold."""
+    capped = [name for name, t in training.items() if t["plateau_step"] is None]
+    steps = ", ".join(f"{name} {t['steps']} (kept {t['kept_step']})" for name, t in training.items())
+    line = f"- training steps (the held-out plateau, cap {cap}): {steps}"
+    if not capped:
+        return [line]
+    return [line, f"- **{len(capped)} of {len(training)} models stopped at the {cap}-step cap while still improving on "
+                  f"the held-out demos: {', '.join(capped)}.**"]  # fmt: skip
 
 
 def targets(means: dict[str, float], comparison: dict, skills: dict[str, Any]) -> list[str]:
@@ -284,12 +300,16 @@ def plot_usage(skills: dict[str, Any], path: Path) -> None:
     from matplotlib.figure import Figure
 
     panels = {n: s for n, s in skills.items() if n.endswith("_s0")} or skills
-    fig = Figure(figsize=(6 * len(panels), 4))
+    n_tasks = len(next(iter(panels.values()))["tasks"])
+    fig = Figure(figsize=(8 * len(panels), 1.5 + 0.4 * n_tasks))
+    fig.subplots_adjust(wspace=0.6)  # room for the next panel's task names
     for i, (name, s) in enumerate(panels.items()):
         usage = np.array(s["usage"])
         ax = fig.add_subplot(1, len(panels), i + 1)
         image = ax.imshow(usage / usage.sum(1, keepdims=True), aspect="auto", cmap="viridis", vmin=0, vmax=1)
         ax.set_yticks(range(len(s["tasks"])), [t[:40] for t in s["tasks"]], fontsize="small")
+        ax.set_xticks(range(usage.shape[1]))
+        ax.tick_params(axis="x", labelsize="x-small")
         ax.set_xlabel("skill")
         ax.set_title(f"{name}: {s['shared_skills']} skills shared by ≥ 2 tasks")
         fig.colorbar(image, ax=ax, label="fraction of the task's steps")
