@@ -126,20 +126,20 @@ def test_resize_step_resizes_every_camera_before_the_policy(tmp_path):
     assert policy.select_action(out).shape == (1, 3)
 
 
-def write_task_dataset(root, cameras: tuple[str, ...] = (), size: int = 32, n_episodes: int = 8):
+def write_task_dataset(root, cameras: tuple[str, ...] = (), size: int = 32, n_episodes: int = 8, dims: tuple = (8, 7)):
     """Identical states in every task; the action is +1 in task 0 and −1 in task 1 (only the task tells)."""
     rng = np.random.default_rng(0)
     features = {
-        "observation.state": {"dtype": "float32", "shape": (8,), "names": None},
-        "action": {"dtype": "float32", "shape": (7,), "names": None},
+        "observation.state": {"dtype": "float32", "shape": (dims[0],), "names": None},
+        "action": {"dtype": "float32", "shape": (dims[1],), "names": None},
         **{k: {"dtype": "image", "shape": (size, size, 3), "names": ["height", "width", "channel"]} for k in cameras},
     }
     dataset = LeRobotDataset.create("local/tasks", 10, features, root=root, use_videos=False)
     for episode in range(n_episodes):
         sign = 1.0 if episode % 2 == 0 else -1.0
         for _ in range(10):
-            frame = {"observation.state": rng.normal(size=8).astype(np.float32),
-                     "action": np.full(7, sign, np.float32) + rng.normal(0, 0.1, 7).astype(np.float32),
+            frame = {"observation.state": rng.normal(size=dims[0]).astype(np.float32),
+                     "action": np.full(dims[1], sign, np.float32) + rng.normal(0, 0.1, dims[1]).astype(np.float32),
                      **{k: rng.integers(0, 255, (size, size, 3), dtype=np.uint8) for k in cameras}}  # fmt: skip
             dataset.add_frame({**frame, "task": TASKS[episode % 2]})
         dataset.save_episode()
@@ -179,3 +179,38 @@ def test_libero_layout_two_cameras_state_and_task(tmp_path):
     with raises("observation.images.image2.*camera"):
         policy.select_action(pre({"observation.state": torch.randn(8), LIBERO_CAMERAS[0]: torch.rand(3, 32, 32),
                                   "task": TASKS[0]}))  # fmt: skip
+
+
+def test_image_noise_is_seeded_per_episode_and_stays_in_range():
+    from lerobot_latentfb.evaluation.noise import ObservationNoiseStep
+
+    step = ObservationNoiseStep({"observation.image": np.full((3, 1, 1), 0.2, np.float32)}, 1.0)  # per-channel std
+    frames = torch.full((2, 3, 8, 8), 0.5)
+    step.reseed([7, 8])
+    first = step.observation({"observation.image": frames.clone()})["observation.image"]
+    step.reseed([7, 8])
+    again = step.observation({"observation.image": frames.clone()})["observation.image"]
+    assert torch.equal(first, again) and not torch.equal(first[0], first[1])  # per episode seed, reproducible
+    assert first.min() >= 0 and first.max() <= 1 and (first != 0.5).float().mean() > 0.9  # clamped to an image
+
+
+def test_camera_policy_with_a_resize_checks_against_lerobots_480_metaworld_env(tmp_path):
+    from lerobot.envs.configs import MetaworldEnv
+
+    from lerobot_latentfb.evaluation.noise import load_reference_stats
+    from lerobot_latentfb.evaluation.robustness import prepare_checkpoint
+
+    root = tmp_path / "cam"
+    dataset = write_task_dataset(root, cameras=("observation.image",), n_episodes=2, dims=(4, 4))
+    env = MetaworldEnv(task="reach-v3")  # 480² frames; the policy was trained on 32²
+    for resize, name in (((32, 32), "resizes"), (None, "fixed")):
+        cfg = small_config("latentfb", state_dim=4, action_dim=4, vision_backbone="small_cnn", image_feature_dim=8,
+                           resize_shape=resize)  # fmt: skip
+        out = train_in_memory(cfg, dataset, 2, 8, 0, tmp_path / name, progress=False)
+        if resize is None:
+            with raises("observation.image.*env 'metaworld' to provide"):
+                prepare_checkpoint(name, out, env, None, 0.0)
+            continue
+        reference = load_reference_stats(root)
+        _, _, stds, _ = prepare_checkpoint(name, out, env, ["observation.image", "observation.state"], 0.0, reference)
+        assert stds["observation.image"].shape == (3, 1, 1) and stds["observation.state"].shape == (4,)

@@ -56,7 +56,7 @@ def check_features(name: str, policy_cfg: PreTrainedConfig, env_cfg: EnvConfig) 
     bad = {
         key: ft
         for key, ft in wanted.items()
-        if key not in env_features or tuple(env_features[key].shape) != tuple(ft.shape)
+        if key not in env_features or not same_shape(policy_cfg, ft, env_features[key])
     }
     if bad:
         expected = {key: tuple(ft.shape) for key, ft in bad.items()}
@@ -67,6 +67,14 @@ def check_features(name: str, policy_cfg: PreTrainedConfig, env_cfg: EnvConfig) 
             f"env features {found}",
             "evaluate on the env (and --env.* options) the policy was trained for",
         )
+
+
+def same_shape(policy_cfg: PreTrainedConfig, wanted: PolicyFeature, given: PolicyFeature) -> bool:
+    """Equal shapes; a camera of another (H, W) also fits a policy whose preprocessor resizes (`resize_shape`)."""
+    if tuple(wanted.shape) == tuple(given.shape):
+        return True
+    resizes = wanted.type is FeatureType.VISUAL and getattr(policy_cfg, "resize_shape", None) is not None
+    return resizes and given.type is FeatureType.VISUAL and wanted.shape[0] == given.shape[0]
 
 
 def state_keys(policy_cfg: PreTrainedConfig) -> list[str]:

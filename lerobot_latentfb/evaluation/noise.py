@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from lerobot.datasets.io_utils import load_stats
 from lerobot.processor import ActionProcessorStep, ObservationProcessorStep, PolicyProcessorPipeline
-from lerobot.utils.constants import ACTION
+from lerobot.utils.constants import ACTION, OBS_IMAGE
 from safetensors.torch import load_file
 
 from lerobot_latentfb.errors import LatentFBError
@@ -171,7 +171,9 @@ class ObservationNoiseStep(ObservationProcessorStep, _SeededNoise):
         if self.scale == 0:
             return observation
         for key in self.stds:  # each key draws from its own generator: the order does not matter
-            observation[key] = self.add(key, observation[key])
+            noisy = self.add(key, observation[key])
+            # a camera frame stays an image in [0, 1] (LeRobot's per-channel image std broadcasts over H, W)
+            observation[key] = noisy.clamp(0.0, 1.0) if key.startswith(OBS_IMAGE) else noisy
         return observation
 
     def transform_features(self, features):

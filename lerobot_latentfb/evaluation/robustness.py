@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from lerobot.configs import PolicyFeature, PreTrainedConfig
+from lerobot.configs import FeatureType, PolicyFeature, PreTrainedConfig
 from lerobot.envs import close_envs, make_env, make_env_pre_post_processors
 from lerobot.envs.configs import EnvConfig
 from lerobot.envs.utils import env_to_policy_features
@@ -77,11 +77,12 @@ def _noise_keys(
     name: str, cfg: PreTrainedConfig, requested: Sequence[str] | None, token_keys: Sequence[str] = ()
 ) -> list[str]:
     available = state_keys(cfg)
+    cameras = sorted(k for k, ft in cfg.input_features.items() if ft.type is FeatureType.VISUAL)
     keys = list(requested) if requested else [k for k in available if k not in token_keys]
-    if not keys or not set(keys) <= set(available):
+    if not keys or not set(keys) <= set(available + cameras):
         raise LatentFBError(
             f"noise_keys of policy {name!r}",
-            f"non-image policy inputs among {available} (task tokens {list(token_keys)} only if named)",
+            f"policy inputs among {available} (task tokens {list(token_keys)} and cameras {cameras} only if named)",
             repr(keys),
             "omit --noise_keys to perturb every state/env-state input that is not a task token",
         )
@@ -92,7 +93,9 @@ def _check_std_shapes(name: str, features: dict[str, PolicyFeature], stds: dict[
     """The reference std of every noised key must have the shape of the row's feature."""
     for key, std in stds.items():
         expected = tuple(features[key].shape)
-        if std.shape != expected:
+        # a camera's std may be LeRobot's per-channel image stat (C, 1, 1), which broadcasts over the frame
+        per_channel = features[key].type is FeatureType.VISUAL and std.shape == (expected[0], 1, 1)
+        if std.shape != expected and not per_channel:
             raise LatentFBError(
                 f"reference std of {key!r} for {name!r}",
                 f"shape {expected} (the feature's)",
