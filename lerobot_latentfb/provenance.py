@@ -1,10 +1,16 @@
-"""Where a result came from: the machine, the commit and the command line, written into every report header."""
+"""Where a result came from: the machine, the commit and the command line, written into every report header.
+
+A run records `provenance(command, started())` into its results JSON; every report writer starts with
+`header(result)`, so each report says the same things the same way (robustness, Fréchet, FetchPush, the study and
+every `latentfb-bench` benchmark). Results that predate a key (no commit, no load average) render without it.
+"""
 
 import os
 import platform
 import shlex
 import subprocess
 import sys
+import time
 from importlib.metadata import version
 from pathlib import Path
 from typing import Any
@@ -35,3 +41,34 @@ def commit() -> str:
 def command_line() -> str:
     """This process's command line, with the program's name instead of its path."""
     return shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]])
+
+
+def started() -> dict[str, Any]:
+    """What the header needs from the start of a run: its clock and the machine's load then."""
+    return {"start": time.time(), "load_average": os.getloadavg()[0]}
+
+
+def provenance(command: str, start: dict[str, Any], paths: tuple[str, ...] = ("lerobot_latentfb",)) -> dict[str, Any]:
+    """The run's command, commit (flagged when `paths` have uncommitted changes), machine and wall time."""
+    dirty = subprocess.run(["git", "status", "--porcelain", "--", *paths], capture_output=True, text=True)
+    return {"command": command, "commit": commit(), "uncommitted_changes": bool(dirty.stdout.strip()),
+            "machine": machine_info(), "load_average": start["load_average"],
+            "wall_seconds": time.time() - start["start"]}  # fmt: skip
+
+
+def header(result: dict[str, Any], source: str = "results.json", timing: str = "") -> list[str]:
+    """The provenance lines every report starts with: command, commit and wall time (`timing` appended, e.g.
+    " (training 8 s)"), machine, and, when `result` was re-rendered from `source`, the command that did it."""
+    m = result["machine"]
+    lines = [f"- command: `{result['command']}`"]
+    if "commit" in result:
+        dirty = " (with uncommitted changes)" if result.get("uncommitted_changes") else ""
+        wall = f"; wall time: {result['wall_seconds']:.0f} s{timing}" if "wall_seconds" in result else ""
+        lines.append(f"- commit: {result['commit']}{dirty}{wall}")
+    load = (f" (load average {result['load_average']:.1f} at start: shared with other jobs)"
+            if "load_average" in result else "")  # fmt: skip
+    lines.append(f"- machine: {m['host']}, {m['platform']}, {m['cpu_count']} CPUs{load}, GPU {m['gpu'] or 'none'}; "
+                 f"Python {m['python']}, torch {m['torch']}, lerobot {m['lerobot']}")  # fmt: skip
+    if "report_command" in result:
+        lines.append(f"- this report was re-rendered from {source} by `{result['report_command']}`")
+    return lines

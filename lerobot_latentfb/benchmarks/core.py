@@ -1,14 +1,12 @@
 """What every benchmark shares: the `Benchmark` record the registry lists, the fixed-budget training job, the
-results file and the provenance header of every report (command, commit, machine, wall time).
+results file; the provenance header of every report (command, commit, machine, wall time) is re-exported.
 
 Collecting FetchPush demos, running jobs in a process pool or on Ray, and training are the shared core's
-(`evaluation/pipeline.py`, `training.py`); provenance is `provenance.py`'s. This module only binds them.
+(`evaluation/pipeline.py`, `training.py`); provenance and the header are `provenance.py`'s, shared with the
+evaluation reports. This module only binds them.
 """
 
 import json
-import os
-import subprocess
-import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,7 +19,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.pipeline import run_jobs
-from lerobot_latentfb.provenance import commit, machine_info
+from lerobot_latentfb.provenance import header, provenance, started  # noqa: F401  (the benchmarks' imports)
 from lerobot_latentfb.training import train_in_memory
 
 RESULTS_JSON = "results.json"
@@ -63,44 +61,21 @@ def train_fixed(head: str, settings: dict[str, Any], repo_id: str, root: Path, e
     return train_in_memory(config, dataset, steps, batch_size, seed=seed, output_dir=out, progress=False)
 
 
-def train_all(jobs: list[tuple], workers: int, launcher: str) -> list[Path]:
-    """`train_fixed(*job)` for every job: in `workers` processes or on Ray (`pipeline.run_jobs`), or in this
+def run_all(fn: Callable, jobs: list[tuple], workers: int, launcher: str, desc: str) -> list[Any]:
+    """`fn(*job)` for every job, in job order: in `workers` processes or on Ray (`pipeline.run_jobs`), or in this
     process when one local worker is asked for (a tiny preset: no process start-up)."""
     if workers == 1 and launcher == "local":
-        return [train_fixed(*job) for job in jobs]
-    return run_jobs(train_fixed, jobs, workers, launcher, "training")
+        return [fn(*job) for job in jobs]
+    return run_jobs(fn, jobs, workers, launcher, desc)
 
 
-def started() -> dict[str, Any]:
-    """What the header needs from the start of a run: its clock and the machine's load then."""
-    return {"start": time.time(), "load_average": os.getloadavg()[0]}
+def train_all(jobs: list[tuple], workers: int, launcher: str) -> list[Path]:
+    """`train_fixed(*job)` for every job (`run_all`)."""
+    return run_all(train_fixed, jobs, workers, launcher, "training")
 
 
-def provenance(command: str, start: dict[str, Any], paths: tuple[str, ...]) -> dict[str, Any]:
-    """The run's command, commit (flagged when `paths` have uncommitted changes), machine and wall time."""
-    dirty = subprocess.run(["git", "status", "--porcelain", "--", *paths], capture_output=True, text=True)
-    return {"command": command, "commit": commit(), "uncommitted_changes": bool(dirty.stdout.strip()),
-            "machine": machine_info(), "load_average": start["load_average"],
-            "wall_seconds": time.time() - start["start"]}  # fmt: skip
-
-
-def header(result: dict[str, Any]) -> list[str]:
-    """The provenance lines every benchmark report starts with."""
-    m = result["machine"]
-    dirty = " (with uncommitted changes)" if result.get("uncommitted_changes") else ""
-    lines = [
-        f"- command: `{result['command']}`",
-        f"- commit: {result['commit']}{dirty}; wall time: {result['wall_seconds']:.0f} s",
-        f"- machine: {m['host']}, {m['platform']}, {m['cpu_count']} CPUs (load average {result['load_average']:.1f} "
-        f"at start: shared with other jobs), GPU {m['gpu'] or 'none'}; Python {m['python']}, torch {m['torch']}, "
-        f"lerobot {m['lerobot']}",
-    ]
-    if "report_command" in result:
-        lines.append(f"- this report was re-rendered from {RESULTS_JSON} by `{result['report_command']}`")
-    return lines
-
-
-def save(result: dict[str, Any], output_dir: Path) -> dict[str, Any]:
+def save(result: dict[str, Any], output_dir: Path, name: str = RESULTS_JSON) -> dict[str, Any]:
+    """Write `result` as `output_dir/name` (the file `--report_only` re-renders from); returns it."""
     output_dir.mkdir(parents=True, exist_ok=True)
-    (output_dir / RESULTS_JSON).write_text(json.dumps(result, indent=2))
+    (output_dir / name).write_text(json.dumps(result, indent=2))
     return result

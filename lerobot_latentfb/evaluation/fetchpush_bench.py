@@ -26,7 +26,7 @@ from lerobot_latentfb.evaluation.pipeline import (
     train_all,
     training_summary,
 )  # fmt: skip
-from lerobot_latentfb.provenance import commit, machine_info
+from lerobot_latentfb.provenance import provenance, started
 from lerobot_latentfb.training import Plateau
 
 
@@ -136,14 +136,14 @@ def run_benchmark(
     """Everything: collect, train, evaluate, aggregate; writes results.json into `output_dir`. `launcher`: where
     the train and evaluate jobs run (`pipeline.run_jobs`: a local process pool, or Ray)."""
     preset = preset or PRESETS[preset_name]
-    start = time.time()
+    start = started()
     root = open_cache(work_dir, preset.protocol)
     data = collect_both(root, preset.protocol)
     experiments = plan(preset)
     unique = sorted({r for runs in experiments.values() for r in runs}, key=lambda r: r.name)
     models = list({r.arm.model.with_seed(r.seed) for r in unique})
     train_all(models, preset.protocol, data, root, preset.workers, "training models", launcher)
-    train_seconds = time.time() - start
+    train_seconds = time.time() - start["start"]
     arms = list({r.arm.label: r.arm for r in unique}.values())
     evaluated = evaluate_all(arms, preset.noise_scales, root, EVAL_SEED, preset.n_eval_episodes, data["clean"][0],
                              True, preset.seeds, preset.workers, "robustness sweeps", launcher)  # fmt: skip
@@ -154,9 +154,8 @@ def run_benchmark(
     tables = {exp: aggregate(runs, per_run, label[exp]) for exp, runs in experiments.items()}
     training = {r.name: training_summary(root / "train" / r.arm.model.with_seed(r.seed).name) for r in unique}
     result = {
-        "preset": preset_name, "preset_config": asdict(preset), "command": command,
-        "machine": machine_info(), "commit": commit(), "n_train_episodes": data["dart"][1],
-        "train_seconds": train_seconds, "wall_seconds": time.time() - start,
+        "preset": preset_name, "preset_config": asdict(preset), **provenance(command, start),
+        "n_train_episodes": data["dart"][1], "train_seconds": train_seconds,
         "noise_scales": list(preset.noise_scales), "episode_seeds": expert["episode_seeds"],
         "head_defaults": {h: HEAD_DEFAULTS[h] for h in sorted({r.head for r in unique})},
         "runs": {r.name: {**asdict(r), "arm": r.arm.label, **{k: per_run[r.name][k] for k in RUN_KEYS},

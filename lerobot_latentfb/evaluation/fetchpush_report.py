@@ -7,6 +7,7 @@ import matplotlib
 import numpy as np
 
 from lerobot_latentfb.evaluation.paired import compare
+from lerobot_latentfb.provenance import header
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -125,15 +126,10 @@ def head_settings(result: dict[str, Any]) -> str:
 
 def write_results(result: dict[str, Any], output_dir: Path) -> Path:
     t, p = result["tables"], result["preset_config"]
-    m = result["machine"]
     lines = [
         f"# FetchPush benchmark ({result['preset']} preset)",
         "",
-        f"- command: `{result['command']}`",
-        f"- commit: {result['commit']}; wall time: {result['wall_seconds'] / 60:.1f} min "
-        f"(training {result['train_seconds'] / 60:.1f} min)",
-        f"- machine: {m['host']}, {m['platform']}, {m['cpu_count']} CPUs, GPU {m['gpu']}; Python {m['python']}, "
-        f"torch {m['torch']}, lerobot {m['lerobot']}",
+        *header(result, "results.json", f" (training {result['train_seconds']:.0f} s)"),
         f"- data: {result['n_train_episodes']} DART demos kept of {p['n_demos']} (scripted expert, execution noise "
         f"{p['execution_noise']}, clean actions recorded; seeds 0…), the last {p['val_fraction']:.0%} held out for "
         f"the plateau; evaluation: {p['n_eval_episodes']} episodes per scale on seeds {result['episode_seeds'][0]}…"
@@ -146,8 +142,6 @@ def write_results(result: dict[str, Any], output_dir: Path) -> Path:
         "- cells: success at σ=0 / robustness AUC over σ ∈ "
         f"{result['noise_scales']}, in %, mean ± std over training seeds",
     ]
-    if "report_command" in result:
-        lines.append(f"- this report was re-rendered from results.json by `{result['report_command']}`")
     if "noise_reference" in result:
         lines.append(f"- noise std: σ × the per-dimension std of `{result['noise_reference']['source']}` for every "
                      f"model; unperturbed dims {result['noise_reference']['unperturbed_dims']}")  # fmt: skip

@@ -10,6 +10,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from lerobot_latentfb.evaluation.latent_frechet import SWEEPS  # noqa: E402
 from lerobot_latentfb.evaluation.report import write_json_md_png  # noqa: E402
+from lerobot_latentfb.provenance import header  # noqa: E402
 
 TITLES = {"observation": "observation noise", "plant": "plant noise"}
 OWN_SPACE_NOTE = (
@@ -21,14 +22,11 @@ OWN_SPACE_NOTE = (
 def markdown(result: dict[str, Any]) -> str:
     """Per sweep, a policy × σ table of the Fréchet distance (mean over steps / final step), success and
     final displacement, with the run's provenance."""
-    machine, data = result["machine"], result["dataset"]
+    data = result["dataset"]
     lines = [
         f"# Latent Fréchet distance on `{result['env']}` ({result['env_task']})",
         "",
-        f"Command: `{result['command']}`",
-        "",
-        f"Machine: {machine['host']}, {machine['platform']}, {machine['cpu_count']} CPUs, "
-        f"GPU {machine['gpu'] or 'none'}; torch {machine['torch']}, lerobot {machine['lerobot']}.",
+        *header(result, "frechet.json"),
         "",
         f"Demos: `{data['repo_id']}` ({data['root']}), task {data.get('demo_task') or 'all'}"
         f"{', held at their end' if data['hold_demo_end'] else ''}. Rollouts: episode seeds "

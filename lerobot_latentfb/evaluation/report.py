@@ -7,6 +7,8 @@ from typing import Any
 
 import matplotlib
 
+from lerobot_latentfb.provenance import header
+
 matplotlib.use("Agg")  # headless: no display on CI / servers
 import matplotlib.pyplot as plt  # noqa: E402
 
@@ -37,14 +39,10 @@ def _row_label(name: str, p: dict[str, Any]) -> str:
 def markdown(result: dict[str, Any]) -> str:
     """A policy × noise-scale table of success % [95% Wilson CI], with the AUC and the run's provenance."""
     scales = result["noise_scales"]
-    machine = result["machine"]
     lines = [
         f"# Robustness on `{result['env']}` ({result['env_task']})",
         "",
-        f"Command: `{result['command']}`",
-        "",
-        f"Machine: {machine['host']}, {machine['platform']}, {machine['cpu_count']} CPUs, "
-        f"GPU {machine['gpu'] or 'none'}; torch {machine['torch']}, lerobot {machine['lerobot']}.",
+        *header(result, "robustness.json"),
         "",
         f"Episode seeds {result['episode_seeds'][0]}–{result['episode_seeds'][-1]} at every scale "
         f"({result['n_episodes_per_task']} per task, tasks {', '.join(result['tasks'])}); observation noise "

@@ -12,7 +12,6 @@ Noise has one definition for every arm: σ × the clean dataset's per-dimension 
 """
 
 import json
-import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -31,7 +30,7 @@ from lerobot_latentfb.evaluation.pipeline import (
     train_all,
     training_summary,
 )  # fmt: skip
-from lerobot_latentfb.provenance import commit, machine_info
+from lerobot_latentfb.provenance import provenance, started
 from lerobot_latentfb.training import Plateau
 
 TUNING_SEED = 100_000  # tuning episodes: decisions are made here
@@ -163,7 +162,7 @@ def run_study(
 ):
     """Everything but the report; writes and returns study.json."""
     preset = preset or PRESETS[preset_name]
-    start = time.time()
+    start = started()
     work = open_cache(work_dir, preset.protocol)
     data = collect_both(work, preset.protocol)
     p, w, scales = preset.protocol, preset.workers, preset.noise_scales
@@ -201,8 +200,7 @@ def run_study(
         for label, per_seed in evaluated.items():
             main_raw.setdefault(label, {}).update(per_seed)
     result = {
-        "preset": preset_name, "preset_config": asdict(preset), "command": command, "commit": commit(),
-        "machine": machine_info(), "wall_seconds": time.time() - start,
+        "preset": preset_name, "preset_config": asdict(preset), **provenance(command, start),
         "noise_scales": list(preset.noise_scales), "n_train_episodes": {k: v[1] for k, v in data.items()},
         "tuning_seed": TUNING_SEED, "eval_seed": STUDY_EVAL_SEED, "tuning": tuned, "chosen": chosen,
         "chosen_execution": chosen_execution,

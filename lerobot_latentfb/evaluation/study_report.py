@@ -12,6 +12,7 @@ import matplotlib
 import numpy as np
 
 from lerobot_latentfb.evaluation.paired import compare, minimum_detectable_difference
+from lerobot_latentfb.provenance import header
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -221,7 +222,7 @@ def convergence_lines(result: dict[str, Any]) -> list[str]:
 
 
 def write_study(result: dict[str, Any], output_dir: Path) -> Path:
-    p, m = result["preset_config"], result["machine"]
+    p = result["preset_config"]
     arms = result["arms"]
     any_arm = next(a for label, a in arms.items() if label != "expert")
     n_pairs = len(any_arm["episode_seeds"]) * len(p["seeds"])
@@ -230,10 +231,7 @@ def write_study(result: dict[str, Any], output_dir: Path) -> Path:
     lines = [
         "# FetchPush study: why LatentFB trails, and what changes that",
         "",
-        f"- command: `{result['command']}`",
-        f"- commit: {result['commit']}; wall time: {result['wall_seconds'] / 60:.1f} min",
-        f"- machine: {m['host']}, {m['platform']}, {m['cpu_count']} CPUs, GPU {m['gpu']}; Python {m['python']}, "
-        f"torch {m['torch']}, lerobot {m['lerobot']}",
+        *header(result, "study.json"),
         f"- data: {p['n_demos']} scripted-expert episodes attempted per dataset (seeds 0…); kept: "
         f"{result['n_train_episodes']}; DART execution noise {p['dart_noise']}; the last {p['val_fraction']:.0%} "
         "of each dataset's episodes are held out for the plateau criterion",
@@ -241,7 +239,7 @@ def write_study(result: dict[str, Any], output_dir: Path) -> Path:
         f"head), training seed 0, DART demos, {p['tune_episodes']} episodes per σ on TUNING seeds "
         f"{result['tuning_seed']}…; chosen by AUC",
         f"- evaluation: {p['eval_episodes']} episodes per σ on EVAL seeds {result['eval_seed']}… (never used for a "
-        f"decision), the same for every arm, σ and training seed; training seeds {p['seeds']} (clean-demo arms: "
+        f"decision), the same for every arm, σ and training seed; training seeds {tuple(p['seeds'])} (clean-demo arms: "
         f"the first {p.get('clean_seeds') or len(p['seeds'])}; the ELBO-weights arm: the first only); batch "
         f"{p['batch_size']}",
         f"- noise: observation noise std = σ × the per-dimension std of `{noise['reference_stats']['source']}` for "
