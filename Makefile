@@ -37,4 +37,4 @@ lint: install
 
 bench-latency: install
 	$(BIN)/pip install -q -e ".[bench]"
-	$(BIN)/python benchmarks/latency.py
+	$(BIN)/latentfb-bench --benchmark=latency

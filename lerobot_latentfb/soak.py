@@ -4,7 +4,8 @@ A monitor (`Monitor`, passed to `train_in_memory` as `on_step`) checks after eve
 terms and every parameter are finite, and every `every` steps records the largest |z| (encoder mean), σ (encoder
 and action stds) and feedback gain |K| reached. `adversarial` turns expert episodes into the data that breaks
 naive mixture heads: constant observation dimensions, long runs of exactly repeated zero actions, and 1% of
-frames as outliers at 100× the data std. `benchmarks/soak.py` runs it at scale; the tests run a short version.
+frames as outliers at 100× the data std. `latentfb-bench --benchmark=soak` runs it at scale; the tests run a short
+version.
 """
 
 import math

@@ -15,7 +15,7 @@ ROOT = Path(__file__).parents[1]
 
 
 def test_registry_presets_and_default_folders():
-    assert set(BENCHMARKS) >= {"fetchpush", "skills", "writing", "multitask"}
+    assert set(BENCHMARKS) >= {"fetchpush", "skills", "writing", "multitask", "latency", "soak"}
     for name, benchmark in BENCHMARKS.items():
         assert benchmark.default_preset in benchmark.presets, name
     assert get_benchmark("fetchpush").output_dir("quick") == Path("benchmarks/fetchpush/quick")
@@ -27,7 +27,7 @@ def test_registry_presets_and_default_folders():
 
 def test_unknown_benchmark_or_preset_lists_the_known_ones(capsys):
     with pytest.raises(
-        LatentFBError, match=r"benchmark: expected one of \['fetchpush', 'multitask', 'skills', 'writing'"
+        LatentFBError, match=r"benchmark: expected one of \['fetchpush', 'latency', 'multitask', 'skills', 'soak'"
     ):
         run(BenchConfig(benchmark="nope"))
     with pytest.raises(LatentFBError, match=r"preset: expected one of \['default', 'tiny'\] for --benchmark=skills"):

@@ -7,7 +7,7 @@ collection, the training job, process pool or Ray, the provenance header) are `c
 `evaluation/pipeline.py`'s; the committed results live in the top-level `benchmarks/` folder.
 """
 
-from lerobot_latentfb.benchmarks import fetchpush, multitask, skills, writing
+from lerobot_latentfb.benchmarks import fetchpush, latency, multitask, skills, soak, writing
 from lerobot_latentfb.benchmarks.core import Benchmark
 from lerobot_latentfb.errors import LatentFBError
 
@@ -16,6 +16,8 @@ BENCHMARKS: dict[str, Benchmark] = {
     "skills": skills.BENCHMARK,  # FetchPush skill statistics and latent stability, MDN(20) vs LatentFB(20)
     "writing": writing.BENCHMARK,  # synthetic letters: stopping, success, latent Fréchet, skills per letter
     "multitask": multitask.BENCHMARK,  # MetaWorld MT10: one policy per head, state + task string (Tables I–III)
+    "latency": latency.BENCHMARK,  # select_action latency and training throughput per head, vs ACT and Diffusion
+    "soak": soak.BENCHMARK,  # every head 10k steps on FetchPush and adversarial data: non-finite values, magnitudes
 }
 
 

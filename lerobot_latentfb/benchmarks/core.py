@@ -79,3 +79,9 @@ def save(result: dict[str, Any], output_dir: Path, name: str = RESULTS_JSON) -> 
     output_dir.mkdir(parents=True, exist_ok=True)
     (output_dir / name).write_text(json.dumps(result, indent=2))
     return result
+
+
+def write_lines(lines: list[str], path: Path) -> Path:
+    """A report: `lines`, one a line, ending with a newline; returns its path."""
+    path.write_text("\n".join(lines) + "\n")
+    return path
