@@ -60,7 +60,9 @@ class Preset:
     scales: tuple[float, ...] = (0.0, 0.15, 0.3)  # observation-noise σ grid
     episode_length: int = 500  # evaluation step limit (LeRobot's metaworld env runs 500)
     batch_size: int = 256
-    plateau: Plateau = field(default_factory=lambda: Plateau(min_steps=3000, max_steps=20000))
+    # The FetchPush protocol's cap (40k). A first run at 20k stopped every MDN model while its held-out action error
+    # still fell by ~3% per 1000 steps: a cap that low favoured the faster learner (LatentFB at lr 1e-3).
+    plateau: Plateau = field(default_factory=lambda: Plateau(min_steps=3000, max_steps=40000))
     workers: int = 2
 
 
@@ -85,7 +87,7 @@ def collect_demos(root: Path, tasks: str, n: int, seed: int) -> Path:
 def train_job(head: str, seed: int, train_root: Path, val_root: Path, preset: Preset, out: Path) -> Path:
     """One model to its held-out plateau in a worker; skipped when its checkpoint exists (reruns resume)."""
     ckpt = out / "pretrained_model"
-    if (ckpt / "model.safetensors").is_file():
+    if reusable(out, preset.plateau):
         return ckpt
     torch.set_num_threads(1)
     datasets.disable_progress_bars()
@@ -97,6 +99,18 @@ def train_job(head: str, seed: int, train_root: Path, val_root: Path, preset: Pr
     shutil.rmtree(out, ignore_errors=True)
     tmp.rename(out)
     return ckpt
+
+
+def reusable(out: Path, plateau: Plateau) -> bool:
+    """A finished model counts for this plateau rule: trained under it, or stopped at its plateau under a rule that
+    differs only in the step cap (training is deterministic, so the higher cap would stop at the same step)."""
+    log = out / "training_log.json"
+    if not (out / "pretrained_model" / "model.safetensors").is_file() or not log.is_file():
+        return False
+    settings = json.loads(log.read_text())["settings"]
+    same_rule = {**settings["plateau"], "max_steps": plateau.max_steps} == asdict(plateau)
+    return settings["plateau"] == asdict(plateau) or (same_rule and settings["plateau_step"] is not None
+                                                      and settings["plateau_step"] <= plateau.max_steps)  # fmt: skip
 
 
 def eval_job(ckpt: Path, name: str, preset: Preset, reference: Path, out: Path) -> dict[str, Any]:
@@ -127,6 +141,8 @@ def skills_of(ckpt: Path, val_root: Path) -> dict[str, Any]:
         "tasks": list(summary["per_task"]),
         "usage": usage.tolist(),
         "tasks_per_used_skill": used.sum(0)[used.any(0)].tolist(),
+        # per held-out episode (the same episodes for every model, in dataset order): for paired comparisons
+        "per_episode": {k: [r[k] for r in summary["per_episode"]] for k in ("skills_used", "transition_fraction")},
         "shared_skills": int((used.sum(0) >= 2).sum()),
     }
 
@@ -151,8 +167,10 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
     ckpts = run_jobs(train_job, [(head, seed, train_root, val_root, preset, data / "train_runs" / f"{label}_s{seed}")
                                  for label, head, seed in models], preset.workers, launcher, "train")  # fmt: skip
     cache = data / "eval" / f"{EVAL_SEED}_{preset.episodes}x{'-'.join(map(str, preset.scales))}"
-    evals = run_jobs(eval_job, [(ckpt, f"{label}_s{seed}", preset, train_root, cache / f"{label}_s{seed}.json")
-                                for (label, _, seed), ckpt in zip(models, ckpts, strict=True)],
+    # one evaluation per trained model: the file names the steps it was trained for, so a retrained model is new
+    steps = [json.loads((Path(c).parent / "training_log.json").read_text())["settings"]["steps"] for c in ckpts]
+    evals = run_jobs(eval_job, [(ckpt, f"{label}_s{seed}", preset, train_root, cache / f"{label}_s{seed}_{n}steps.json")
+                                for (label, _, seed), ckpt, n in zip(models, ckpts, steps, strict=True)],
                      preset.workers, launcher, "evaluate")  # fmt: skip
     outcomes: dict[str, list[np.ndarray]] = {}
     for (label, _, seed), result in zip(models, evals, strict=True):
