@@ -31,7 +31,7 @@ from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.envs.metaworld import MetaworldStateEnvConfig, resolve_tasks
 from lerobot_latentfb.evaluation.latents import encode_episodes
 from lerobot_latentfb.evaluation.loading import load_policy
-from lerobot_latentfb.evaluation.paired import compare
+from lerobot_latentfb.evaluation.paired import NO_DIFFERENCE, compare
 from lerobot_latentfb.evaluation.pipeline import run_jobs
 from lerobot_latentfb.evaluation.robustness import evaluate_robustness
 from lerobot_latentfb.evaluation.skill_report import skill_summary
@@ -294,23 +294,43 @@ def training_lines(training: dict[str, Any], cap: int) -> list[str]:
                   f"the held-out demos: {', '.join(capped)}.**"]  # fmt: skip
 
 
+def episode_difference(skills: dict[str, Any], stat: str, n_boot: int = 2000) -> tuple[float, float, float] | None:
+    """LatentFB − MDN of a per-episode skill statistic (each head's mean over its seeds, per held-out episode: the
+    same episodes for both), with a 95% bootstrap interval over the episodes; None without per-episode data."""
+    per_head = {}
+    for head in ("LatentFB", "MDN"):
+        runs = [s["per_episode"][stat] for n, s in skills.items() if n.startswith(head + "_") and "per_episode" in s]
+        if not runs:
+            return None
+        per_head[head] = np.mean(runs, axis=0)
+    d = per_head["LatentFB"] - per_head["MDN"]
+    rng = np.random.default_rng(0)
+    boot = d[rng.integers(0, len(d), (n_boot, len(d)))].mean(1)
+    return float(d.mean()), float(np.percentile(boot, 2.5)), float(np.percentile(boot, 97.5))
+
+
 def targets(means: dict[str, float], comparison: dict, skills: dict[str, Any]) -> list[str]:
-    """The issue's targets, each with its measured value and met / NOT met."""
-    auc = comparison["comparisons"]["LatentFB"]["auc"]
+    """The issue's targets, each with its measured value, its paired 95% interval and met / NOT met (on the point
+    estimate; the interval says whether the run could tell)."""
+    auc, s0 = comparison["comparisons"]["LatentFB"]["auc"], comparison["comparisons"]["LatentFB"]["success"][0]
     gap = means["LatentFB"] - means["MDN"]
-    per_head = {h: [s for n, s in skills.items() if n.startswith(h + "_")] for h in ("LatentFB", "MDN")}
-    used = {h: np.mean([s["per_episode_mean_std"]["skills_used"][0] for s in v]) for h, v in per_head.items()}
-    trans = {h: np.mean([s["per_episode_mean_std"]["transition_fraction"][0] for s in v]) for h, v in per_head.items()}
     verdict = {True: "met", False: "NOT met"}
-    return [
-        f"- LatentFB average success ≥ MDN + 10 points: {pct(gap)} points → {verdict[gap >= 0.10]}",
+    lines = [
+        f"- LatentFB average success ≥ MDN + 10 points: {pct(gap)} points, paired [{pct(s0['low'])}, "
+        f"{pct(s0['high'])}] → {verdict[gap >= 0.10]}",
         f"- LatentFB average success ≥ 90%: {pct(means['LatentFB'])}% → {verdict[means['LatentFB'] >= 0.90]}",
         f"- AUC gain ≥ 8 points: {pct(auc['difference'])} [{pct(auc['low'])}, {pct(auc['high'])}] → "
         f"{verdict[auc['difference'] >= 0.08]}",
-        f"- Table III direction, more skills per episode than MDN: {used['LatentFB']:.2f} vs {used['MDN']:.2f} → "
-        f"{verdict[used['LatentFB'] > used['MDN']]}; more transitions: {trans['LatentFB']:.3f} vs "
-        f"{trans['MDN']:.3f} → {verdict[trans['LatentFB'] > trans['MDN']]}",
     ]
+    for stat, what in (("skills_used", "more skills used per episode"), ("transition_fraction", "more transitions")):
+        diff = episode_difference(skills, stat)
+        if diff is None:
+            continue
+        d, low, high = diff
+        told = "higher" if low > 0 else "lower" if high < 0 else NO_DIFFERENCE
+        lines.append(f"- Table III direction, {what} than MDN: LatentFB − MDN {d:+.3f} [{low:+.3f}, {high:+.3f}] over "
+                     f"the held-out episodes → {verdict[d > 0]} ({told})")  # fmt: skip
+    return lines
 
 
 def plot_usage(skills: dict[str, Any], path: Path) -> None:
