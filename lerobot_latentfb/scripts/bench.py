@@ -7,6 +7,8 @@
     latentfb-bench --benchmark=skills --preset=default    # benchmarks/skills: skill statistics and stability
     latentfb-bench --benchmark=writing --preset=default   # benchmarks/writing: synthetic letters, latent Fréchet
     latentfb-bench --benchmark=multitask --preset=default # benchmarks/multitask: MetaWorld MT10, one policy per head
+    latentfb-bench --benchmark=latency --preset=default   # benchmarks/latency.md: select_action and training speed
+    latentfb-bench --benchmark=soak --preset=default      # benchmarks/soak.md: non-finite values over 10k steps
 
 The benchmarks and their presets are `lerobot_latentfb.benchmarks.BENCHMARKS`. Writes the results JSON, the
 report and its PNGs into --output_dir (default: the benchmark's folder for the preset, e.g.
@@ -25,7 +27,7 @@ from lerobot_latentfb.scripts.cli import guarded, parse
 
 @dataclass
 class BenchConfig:
-    benchmark: str = "fetchpush"  # fetchpush | skills | writing | multitask
+    benchmark: str = "fetchpush"  # fetchpush | skills | writing | multitask | latency | soak
     preset: str | None = None  # default: the benchmark's (fetchpush: quick; skills, writing: default)
     output_dir: Path | None = None  # default: the benchmark's for the preset (benchmarks/<benchmark>/...)
     work_dir: Path | None = None  # datasets + checkpoints; default outputs/bench/<benchmark>
