@@ -122,6 +122,9 @@ class LatentFBPolicy(PreTrainedPolicy):
         resolve_tasks(config, dataset_meta)  # LeRobot's make_policy passes the dataset's metadata here
         self.config = config
         self.model = LatentFB(config)
+        # Read on every select_action: computed once here (the config properties rebuild the list on each access)
+        self.image_keys = config.image_keys
+        self.has_context = bool(self.image_keys) or config.uses_task  # cameras or a task: LatentFB.observation
         self.training_forwards = 0  # training-mode forward calls: the step a non-finite loss names
         self.reset()
 
@@ -177,9 +180,9 @@ class LatentFBPolicy(PreTrainedPolicy):
                 )
             if value.dtype != torch.float32:  # LeRobot's processors give float32; a cast here would hide a bug
                 raise LatentFBError(key, "dtype torch.float32", str(value.dtype), "convert with tensor.float()")
-        for key in self.config.image_keys:
+        for key in self.image_keys:
             self._check_image(batch, key)
-        sizes = {key: batch[key].shape[0] for key in [*expected, *self.config.image_keys]}
+        sizes = {key: batch[key].shape[0] for key in [*expected, *self.image_keys]}
         if len(set(sizes.values())) > 1:
             raise LatentFBError("batch", "one batch size B for every feature", f"sizes {sizes}",
                                 "stack the same frames for every key")  # fmt: skip
@@ -205,10 +208,12 @@ class LatentFBPolicy(PreTrainedPolicy):
 
     def _check_finite(self, batch: dict[str, Tensor], obs: Tensor) -> None:
         """One check on the concatenated observation (the hot path); the key is found only on failure."""
-        total = obs.sum() + sum(batch[k].sum() for k in self.config.image_keys)
+        total = obs.sum()
+        for key in self.image_keys:
+            total = total + batch[key].sum()
         if math.isfinite(total.item()):  # one reduction; any NaN/inf makes the sum non-finite
             return
-        for key in [*self.config.state_keys, *self.config.image_keys]:
+        for key in [*self.config.state_keys, *self.image_keys]:
             bad = (~torch.isfinite(batch[key])).sum().item()
             if bad:
                 raise LatentFBError(
@@ -234,7 +239,7 @@ class LatentFBPolicy(PreTrainedPolicy):
 
     def _non_finite_loss(self, batch: dict[str, Tensor], terms: dict[str, Tensor], per_sample: Tensor):
         """Name what went non-finite: an input key, else the loss terms, the step and the batch rows."""
-        for key in [*self.config.state_keys, *self.config.image_keys, ACTION]:
+        for key in [*self.config.state_keys, *self.image_keys, ACTION]:
             bad = (~torch.isfinite(batch[key])).sum().item()
             if bad:
                 raise LatentFBError(key, "finite values in the training batch", f"{bad} NaN/inf entries",
@@ -265,7 +270,7 @@ class LatentFBPolicy(PreTrainedPolicy):
                 self._obs_queue.append(obs)
             self._obs_queue.append(obs)
             obs = torch.stack(list(self._obs_queue), dim=1)  # (B, T, D)
-        if model.images is not None or model.tasks is not None:
+        if self.has_context:
             obs = model.observation(obs, batch)[1]
         h = model.backbone(obs)
         if not cfg.has_skills:
