@@ -60,9 +60,10 @@ class Preset:
     scales: tuple[float, ...] = (0.0, 0.15, 0.3)  # observation-noise σ grid
     episode_length: int = 500  # evaluation step limit (LeRobot's metaworld env runs 500)
     batch_size: int = 256
-    # The FetchPush protocol's cap (40k). A first run at 20k stopped every MDN model while its held-out action error
-    # still fell by ~3% per 1000 steps: a cap that low favoured the faster learner (LatentFB at lr 1e-3).
-    plateau: Plateau = field(default_factory=lambda: Plateau(min_steps=3000, max_steps=40000))
+    # A cap high enough for every head to reach its held-out plateau. At 20k (the first run) and at 40k (the
+    # FetchPush cap, the second) every MDN model stopped while its held-out action error still fell, by ~3% and ~2%
+    # per 1000 steps: a cap that low favours the faster learner (LatentFB at lr 1e-3 against MDN's 3e-4).
+    plateau: Plateau = field(default_factory=lambda: Plateau(min_steps=3000, max_steps=100000))
     workers: int = 2
 
 
