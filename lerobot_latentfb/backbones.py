@@ -101,9 +101,11 @@ class ImageEncoder(nn.Module):
     `small_cnn`; global average pooling, then a linear projection to `feature_dim` features per camera.
     """
 
-    def __init__(self, image_keys: list[str], backbone: str, feature_dim: int, weights: str | None = None):
+    def __init__(self, image_keys: list[str], backbone: str, feature_dim: int, weights: str | None = None,
+                 crop_shape: tuple[int, int] | None = None, crop_is_random: bool = True):  # fmt: skip
         super().__init__()
         self.image_keys = list(image_keys)
+        self.crop_shape, self.crop_is_random = crop_shape, crop_is_random
         if backbone == "small_cnn":
             self.net, width = small_cnn(), 64
         else:
@@ -120,6 +122,67 @@ class ImageEncoder(nn.Module):
     def forward(self, batch: dict[str, Tensor]) -> Tensor:
         """(B, n_cameras · feature_dim): the cameras in `image_keys` order, stacked through one forward."""
         images = torch.cat([batch[k] for k in self.image_keys], dim=0)  # (n_cam · B, 3, H, W)
+        if self.crop_shape is not None:
+            images = crop(images, self.crop_shape, random=self.training and self.crop_is_random)
         pooled = self.net((images - self.mean) / self.std).mean(dim=(-2, -1))
         features = self.project(pooled)
         return torch.cat(features.chunk(len(self.image_keys), dim=0), dim=-1)
+
+
+def crop(images: Tensor, shape: tuple[int, int], random: bool) -> Tensor:
+    """(N, C, H, W) → (N, C, h, w): a random window per image (training augmentation, as LeRobot's Diffusion
+    `crop_is_random`), else the centre window. Per image, not one window for the batch as torchvision's
+    RandomCrop on a batch tensor gives: every frame in a batch sees its own shift."""
+    (n, _, height, width), (h, w) = images.shape, shape
+    if not random:
+        top, left = (height - h) // 2, (width - w) // 2
+        return images[:, :, top : top + h, left : left + w]
+    top = torch.randint(0, height - h + 1, (n, 1, 1), device=images.device)
+    left = torch.randint(0, width - w + 1, (n, 1, 1), device=images.device)
+    rows = top + torch.arange(h, device=images.device).view(1, h, 1)  # (N, h, 1)
+    cols = left + torch.arange(w, device=images.device).view(1, 1, w)  # (N, 1, w)
+    picked = images.permute(0, 2, 3, 1)[torch.arange(n, device=images.device).view(n, 1, 1), rows, cols]
+    return picked.permute(0, 3, 1, 2)  # (N, h, w, C) → (N, C, h, w)
+
+
+class FrozenTextEncoder:
+    """Task strings → sentence embeddings from a LOCAL transformers text model (`policy.text_encoder_path`).
+
+    E.g. sentence-transformers/all-MiniLM-L6-v2 saved with `save_pretrained` where the hub is reachable. The
+    last hidden states are mean-pooled over the tokens and L2-normalised (what that model's sentence embedding
+    is), frozen and cached per string. Not an nn.Module: its weights are neither trained nor saved in the policy's
+    checkpoint, which names the folder instead. Nothing is ever downloaded (`local_files_only`).
+    """
+
+    def __init__(self, path: str | None):
+        if path is None or not (Path(path) / "config.json").is_file():
+            raise LatentFBError(
+                "policy.text_encoder_path", "a local folder holding a transformers text model (its config.json, "
+                "weights and tokenizer)", repr(path),
+                "save one where the hub is reachable (AutoModel / AutoTokenizer .from_pretrained(name)"
+                ".save_pretrained(folder)) and pass --policy.text_encoder_path=<folder>, or use "
+                "--policy.task_encoder=table",
+            )  # fmt: skip
+        try:
+            import transformers
+        except ImportError:
+            raise LatentFBError("policy.task_encoder", "the transformers package for task_encoder=text",
+                                "it is not installed", "pip install 'lerobot-latentfb[text]'") from None  # fmt: skip
+        transformers.logging.set_verbosity_error()  # its load messages and bars are noise in train / eval output
+        transformers.logging.disable_progress_bar()
+        self.tokenizer = transformers.AutoTokenizer.from_pretrained(path, local_files_only=True)
+        self.model = transformers.AutoModel.from_pretrained(path, local_files_only=True).eval()
+        self.dim: int = self.model.config.hidden_size
+        self.cache: dict[str, Tensor] = {}
+
+    @torch.no_grad()
+    def __call__(self, texts: list[str]) -> Tensor:
+        """(len(texts), dim) on the CPU; each new string is encoded once."""
+        new = [t for t in dict.fromkeys(texts) if t not in self.cache]
+        if new:
+            tokens = self.tokenizer(new, padding=True, truncation=True, return_tensors="pt")
+            hidden = self.model(**tokens).last_hidden_state
+            mask = tokens["attention_mask"].unsqueeze(-1).to(hidden.dtype)
+            pooled = (hidden * mask).sum(dim=1) / mask.sum(dim=1).clamp_min(1)
+            self.cache.update(zip(new, torch.nn.functional.normalize(pooled, dim=-1), strict=True))
+        return torch.stack([self.cache[t] for t in texts])

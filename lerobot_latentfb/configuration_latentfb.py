@@ -13,7 +13,7 @@ HEADS = ("latentfb", "mdn_fb", "mdn", "bc")
 # field changes (tests/fixtures/checkpoints/v<N> holds one checkpoint per head of every version still readable).
 FORMAT_VERSION = 1
 SKILL_SELECTIONS = ("argmax", "sample")
-TASK_ENCODERS = ("none", "table")
+TASK_ENCODERS = ("none", "table", "text")
 VISION_BACKBONES = ("resnet18", "resnet34", "small_cnn")  # backbones.ImageEncoder
 
 # Each head's shipped defaults for the fields left None below: what the FetchPush study chose for that head on
@@ -77,13 +77,21 @@ class LatentFBConfig(PreTrainedConfig):
     pretrained_backbone_weights: str | None = None
     image_feature_dim: int = 64  # features per camera after pooling + projection (part of o: see the README)
     resize_shape: tuple[int, int] | None = None  # (H, W) every camera is resized to by the preprocessor
+    # (h, w) window the image encoder reads, as LeRobot's Diffusion: random per frame in training (shift
+    # augmentation), the centre at eval. In the model, not the preprocessor, because the preprocessor also runs at
+    # eval, where the window must not move. None = the whole frame.
+    crop_shape: tuple[int, int] | None = None
+    crop_is_random: bool = True  # the training window is random (False: the centre, as at eval)
 
-    # Task / language conditioning: a learned embedding per task string, concatenated with o before the trunk.
+    # Task / language conditioning: an embedding of the frame's task string, concatenated with o before the trunk.
     # Off by default, so policies trained before it existed (the writing task's per-letter tasks) train as they
     # did; a multi-task dataset with it off gets a warning.
-    task_encoder: str = "none"  # none | table (rows from the dataset's tasks, saved in config.json)
-    task_embedding_dim: int = 32  # width of a task's embedding
+    task_encoder: str = "none"  # none | table (a learned row per dataset task) | text (a frozen local text model)
+    task_embedding_dim: int = 32  # width of a task's embedding (text: a learned projection to it)
     task_names: list[str] = field(default_factory=list)  # the table's rows: the dataset's tasks, in task_index order
+    # task_encoder=text: a LOCAL folder of a transformers text model (e.g. all-MiniLM-L6-v2), never downloaded. It
+    # encodes any string, so instructions the dataset never had are accepted at eval.
+    text_encoder_path: str | None = None
 
     # Model.
     head: str = "latentfb"  # latentfb | mdn_fb | mdn | bc (see class docstring)
@@ -189,6 +197,10 @@ class LatentFBConfig(PreTrainedConfig):
         if self.task_encoder not in TASK_ENCODERS:
             raise LatentFBError("policy.task_encoder", f"one of {TASK_ENCODERS}", repr(self.task_encoder),
                                 "pass --policy.task_encoder=table (or none)")  # fmt: skip
+        if self.task_encoder == "text" and not self.text_encoder_path:
+            raise LatentFBError("policy.text_encoder_path", "a local text-model folder with task_encoder=text",
+                                repr(self.text_encoder_path), "pass --policy.text_encoder_path=<folder>, or "
+                                "--policy.task_encoder=table")  # fmt: skip
         if self.resize_shape is not None:
             self.resize_shape = tuple(self.resize_shape)
             if len(self.resize_shape) != 2 or min(self.resize_shape) < 8:
@@ -219,7 +231,7 @@ class LatentFBConfig(PreTrainedConfig):
 
     @property
     def uses_task(self) -> bool:
-        return self.task_encoder == "table"
+        return self.task_encoder != "none"
 
     @property
     def state_dim(self) -> int:
@@ -258,6 +270,13 @@ class LatentFBConfig(PreTrainedConfig):
         if len({s[1:] for s in shapes.values()}) > 1 and self.resize_shape is None:
             raise LatentFBError("policy.resize_shape", "one (H, W) for every camera (they share one encoder)",
                                 f"camera shapes {shapes}", "pass e.g. --policy.resize_shape='[96,96]'")  # fmt: skip
+        if self.crop_shape is not None and shapes:
+            self.crop_shape = tuple(self.crop_shape)
+            frame = self.image_shape[1:]
+            if len(self.crop_shape) != 2 or not all(1 <= c <= f for c, f in zip(self.crop_shape, frame, strict=True)):
+                raise LatentFBError("policy.crop_shape", f"(h, w) within the camera frame {frame} (after resize)",
+                                    repr(self.crop_shape), f"pass e.g. --policy.crop_shape='[{frame[0] * 7 // 8},"
+                                    f"{frame[1] * 7 // 8}]'")  # fmt: skip
         if (self.image_keys or self.uses_task) and self.n_obs_steps > 1:
             raise LatentFBError("policy.n_obs_steps", "1 with cameras or task conditioning (the history "
                                 "encoder reads state vectors only)", repr(self.n_obs_steps),

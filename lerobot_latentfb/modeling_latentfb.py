@@ -10,7 +10,7 @@ from lerobot.utils.constants import ACTION
 from safetensors import safe_open
 from torch import Tensor, nn
 
-from lerobot_latentfb.backbones import ImageEncoder, StateBackbone
+from lerobot_latentfb.backbones import FrozenTextEncoder, ImageEncoder, StateBackbone
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.heads import BCHead, SkillHead, SkillInference
@@ -28,9 +28,15 @@ class LatentFB(nn.Module):
         self.images = None
         if config.image_keys:
             self.images = ImageEncoder(config.image_keys, config.vision_backbone, config.image_feature_dim,
-                                       config.pretrained_backbone_weights)  # fmt: skip
-        self.tasks = nn.Embedding(len(config.task_names), config.task_embedding_dim) if config.uses_task else None
+                                       config.pretrained_backbone_weights, config.crop_shape,
+                                       config.crop_is_random)  # fmt: skip
+        table = config.task_encoder == "table"
+        self.tasks = nn.Embedding(len(config.task_names), config.task_embedding_dim) if table else None
         self.task_index = {name: i for i, name in enumerate(config.task_names)}
+        self.text, self.text_projection = None, None
+        if config.task_encoder == "text":
+            self.text = FrozenTextEncoder(config.text_encoder_path)
+            self.text_projection = nn.Linear(self.text.dim, config.task_embedding_dim)
         trunk_dim = config.obs_dim + (config.task_embedding_dim if config.uses_task else 0)
         self.backbone = StateBackbone(config.state_keys, trunk_dim, config.hidden_dims, config.n_obs_steps)
         feature_dim = self.backbone.feature_dim
@@ -39,7 +45,7 @@ class LatentFB(nn.Module):
     def features(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
         """The current observation vector o (B, D) and the backbone features h."""
         obs = self.backbone.observation_vector(batch)
-        if self.images is None and self.tasks is None:
+        if self.images is None and self.tasks is None and self.text is None:
             return self.backbone.current_observation(obs), self.backbone(obs)
         obs, trunk_input = self.observation(obs, batch)
         return obs, self.backbone(trunk_input)
@@ -58,27 +64,39 @@ class LatentFB(nn.Module):
             inputs.append(image_features)
         if self.tasks is not None:
             inputs.append(self.tasks(self.task_ids(batch, len(state))))
+        if self.text is not None:
+            embedding = self.text(task_strings(batch, len(state), "text"))
+            inputs.append(self.text_projection(embedding.to(self.text_projection.weight.device)))
         return torch.cat(target, dim=-1), torch.cat(inputs, dim=-1)
 
     def task_ids(self, batch: dict, batch_size: int) -> Tensor:
         """Row of each frame's task string in the table; an unknown string names the known ones."""
-        tasks = batch.get("task")
-        if tasks is None:
-            raise LatentFBError(
-                "task", "each frame's task string in the batch (policy.task_encoder=table)",
-                f"keys {sorted(k for k in batch if isinstance(k, str))}",
-                "train on a LeRobotDataset whose frames have tasks; at eval pass batch['task'] (lerobot-eval does), "
-                "or train with --policy.task_encoder=none",
-            )  # fmt: skip
-        tasks = [tasks] if isinstance(tasks, str) else list(tasks)
+        tasks = task_strings(batch, batch_size, "table")
         unknown = [t for t in tasks if t not in self.task_index]
-        if unknown or len(tasks) != batch_size:
+        if unknown:
             raise LatentFBError(
-                "task", f"{batch_size} task string(s), each one of the {len(self.task_index)} the policy was "
-                f"trained on: {list(self.task_index)}",
-                f"unknown {unknown[:3]}" if unknown else f"{len(tasks)} strings", "pass one of the known tasks",
+                "task", f"task strings the policy was trained on ({len(self.task_index)}): {list(self.task_index)}",
+                f"unknown {unknown[:3]}", "pass one of the known tasks, or train with --policy.task_encoder=text "
+                "(a text model encodes any string)",
             )  # fmt: skip
         return torch.tensor([self.task_index[t] for t in tasks], device=self.tasks.weight.device)
+
+
+def task_strings(batch: dict, batch_size: int, encoder: str) -> list[str]:
+    """Each frame's task string: LeRobot batches carry them under `task` (a list, or one string for batch 1)."""
+    tasks = batch.get("task")
+    if tasks is None:
+        raise LatentFBError(
+            "task", f"each frame's task string in the batch (policy.task_encoder={encoder})",
+            f"keys {sorted(k for k in batch if isinstance(k, str))}",
+            "train on a LeRobotDataset whose frames have tasks; at eval pass batch['task'] (lerobot-eval does), "
+            "or train with --policy.task_encoder=none",
+        )  # fmt: skip
+    tasks = [tasks] if isinstance(tasks, str) else list(tasks)
+    if len(tasks) != batch_size:
+        raise LatentFBError("task", f"{batch_size} task strings, one per frame", f"{len(tasks)} strings",
+                            "pass one task string per row of the batch")  # fmt: skip
+    return tasks
 
 
 def resolve_tasks(config: LatentFBConfig, dataset_meta) -> None:
@@ -86,7 +104,9 @@ def resolve_tasks(config: LatentFBConfig, dataset_meta) -> None:
     trains a task-blind policy."""
     tasks = getattr(dataset_meta, "tasks", None)
     names = list(tasks.sort_values("task_index").index) if tasks is not None else []
-    if config.task_encoder != "table":
+    if config.task_encoder == "text":  # any string is encoded: no table to fill
+        return
+    if config.task_encoder == "none":
         if len(names) > 1:
             logging.warning(f"the dataset has {len(names)} tasks and the policy ignores them: pass "
                             "--policy.task_encoder=table to condition on the task string")  # fmt: skip
