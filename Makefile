@@ -8,7 +8,7 @@ BIN := $(VENV)/bin
 export HF_HUB_OFFLINE := 1
 export MUJOCO_GL := egl
 
-.PHONY: install test test-fast demo lint bench-latency
+.PHONY: install test test-fast demo lint bench-latency libero-smoke
 
 $(BIN)/.installed: pyproject.toml
 	@test -n "$(PYTHON)" || { echo "error: Python >= 3.12 not found; pass PYTHON=/path/to/python3.12"; exit 1; }
@@ -38,3 +38,8 @@ lint: install
 bench-latency: install
 	$(BIN)/pip install -q -e ".[bench]"
 	$(BIN)/latentfb-bench --benchmark=latency
+
+# LeRobot's lerobot-eval --env.type=libero (LIBERO-GOAL) runs a latentfb policy: in its own venv, .venv-libero
+# (robosuite 1.4 needs an older MuJoCo than the main venv's MetaWorld). Writes benchmarks/libero_smoke.md. Not in CI.
+libero-smoke:
+	PYTHON=$(PYTHON) bash scripts/libero_smoke.sh
