@@ -31,3 +31,17 @@ def test_tiny_multitask_preset_through_the_command(tmp_path, capsys):
     main([*args, "--report_only=true"])  # re-rendered from results.json alone
     assert "re-rendered from results.json" in (out / "RESULTS.md").read_text()
     capsys.readouterr()
+
+
+@pytest.mark.slow
+def test_tiny_image_preset_trains_camera_policies_and_perturbs_the_camera(tmp_path, capsys):
+    out, work = tmp_path / "out", tmp_path / "work"
+    main(["--benchmark=multitask", "--preset=tiny_image", f"--output_dir={out}", f"--work_dir={work}"])
+    result = json.loads((out / "results.json").read_text())
+    assert result["settings"]["model"]["vision_backbone"] == "small_cnn"
+    ckpt = work / "reach-v3+button-press-topdown-v3_2x1_cam16_agent_pos" / "train_runs" / "MDN_s0" / "pretrained_model"
+    features = json.loads((ckpt / "config.json").read_text())["input_features"]
+    assert features["observation.image"]["shape"] == [3, 16, 16] and features["observation.state"]["shape"] == [4]
+    md = (out / "RESULTS.md").read_text()
+    assert "16² camera + 4-d agent_pos" in md and "Gaussian on observation.image" in md
+    capsys.readouterr()

@@ -65,23 +65,46 @@ class Preset:
     # per 1000 steps: a cap that low favours the faster learner (LatentFB at lr 1e-3 against MDN's 3e-4).
     plateau: Plateau = field(default_factory=lambda: Plateau(min_steps=3000, max_steps=100000))
     workers: int = 2
+    image_size: int = 0  # metaworld_state --env.image_size: 0 = the state + language variant, N = an N² camera
+    state: str = "full"  # metaworld_state --env.state: full (39-d) | agent_pos (LeRobot's 4-d, with the camera)
+    model: dict[str, Any] = field(default_factory=dict)  # policy config on top of MODEL (the image encoder)
+    noise_keys: tuple[str, ...] | None = None  # what the observation noise perturbs; None = the whole state
+
+    def env(self) -> MetaworldStateEnvConfig:
+        return MetaworldStateEnvConfig(task=self.tasks, episode_length=self.episode_length,
+                                       image_size=self.image_size, state=self.state)  # fmt: skip
 
 
 PRESETS = {
     "default": Preset(),  # the committed benchmarks/multitask results
     # The pipeline in about a minute (tests): two tasks, a few training steps, 30-step episodes.
+    # The smaller image variant: LeRobot's metaworld observation (4-d agent_pos + the corner2 camera) at 64², with
+    # the camera as the noisy sensor. Three tasks whose object positions vary per episode (the camera must see
+    # them), 20 demos each, 150-step episodes (their experts finish in 66–89 on average, 93 at most) and a 20k cap
+    # at batch 64: MuJoCo renders ~35 frames/s here and a small-CNN step takes ~50 ms, which sizes the rest.
+    "image": Preset(tasks="button-press-topdown-v3,drawer-open-v3,drawer-close-v3", demos=20, held_out=3,
+                    episode_length=150, batch_size=64, image_size=64, state="agent_pos",
+                    model={"vision_backbone": "small_cnn", "crop_shape": (56, 56)},
+                    noise_keys=("observation.image",),
+                    plateau=Plateau(eval_every=500, min_steps=2000, max_steps=20000)),
+    # The pipeline in about a minute (tests): two tasks, a few training steps, 30-step episodes.
     "tiny": Preset(tasks="reach-v3,button-press-topdown-v3", demos=2, held_out=1, seeds=(0,), episodes=2,
                    scales=(0.0, 0.2), episode_length=30, batch_size=32, workers=1,
                    plateau=Plateau(eval_every=5, patience=1, min_steps=5, max_steps=10)),
+    "tiny_image": Preset(tasks="reach-v3,button-press-topdown-v3", demos=2, held_out=1, seeds=(0,), episodes=2,
+                         scales=(0.0, 0.2), episode_length=20, batch_size=8, workers=1, image_size=16,
+                         state="agent_pos", model={"vision_backbone": "small_cnn", "crop_shape": (12, 12)},
+                         noise_keys=("observation.image",),
+                         plateau=Plateau(eval_every=5, patience=1, min_steps=5, max_steps=10)),
 }  # fmt: skip
 
 
-def collect_demos(root: Path, tasks: str, n: int, seed: int) -> Path:
+def collect_demos(root: Path, preset: Preset, n: int, seed: int) -> Path:
     """Expert demos of every task into one dataset (kept when it exists: collection is deterministic)."""
     if not (root / "meta" / "info.json").is_file():
         shutil.rmtree(root, ignore_errors=True)
-        collect(CollectConfig(env=MetaworldStateEnvConfig(task=tasks), n_episodes=n, seed=seed, root=root,
-                              repo_id=REPO_ID, progress=False))  # fmt: skip
+        collect(CollectConfig(env=preset.env(), n_episodes=n, seed=seed, root=root, repo_id=REPO_ID,
+                              progress=False))  # fmt: skip
     return root
 
 
@@ -95,8 +118,8 @@ def train_job(head: str, seed: int, train_root: Path, val_root: Path, preset: Pr
     train, val = LeRobotDataset(REPO_ID, root=train_root), LeRobotDataset(REPO_ID, root=val_root)
     tmp = out.with_name(out.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
-    train_in_memory(LatentFBConfig(head=head, **MODEL), train, 0, preset.batch_size, seed, tmp, False, val,
-                    preset.plateau)  # fmt: skip
+    train_in_memory(LatentFBConfig(head=head, **MODEL, **preset.model), train, 0, preset.batch_size, seed, tmp,
+                    False, val, preset.plateau)  # fmt: skip
     shutil.rmtree(out, ignore_errors=True)
     tmp.rename(out)
     return ckpt
@@ -119,10 +142,10 @@ def eval_job(ckpt: Path, name: str, preset: Preset, reference: Path, out: Path) 
     if out.is_file():
         return json.loads(out.read_text())
     torch.set_num_threads(1)
-    env = MetaworldStateEnvConfig(task=preset.tasks, episode_length=preset.episode_length)
-    result = evaluate_robustness([ckpt], env, list(preset.scales),
-                                 policy_names=[name], n_episodes=preset.episodes, seed=EVAL_SEED, batch_size=10,
-                                 device="cpu", progress=False, reference_stats=reference)  # fmt: skip
+    noise_keys = list(preset.noise_keys) if preset.noise_keys else None
+    result = evaluate_robustness([ckpt], preset.env(), list(preset.scales), policy_names=[name],
+                                 n_episodes=preset.episodes, seed=EVAL_SEED, batch_size=10, device="cpu",
+                                 progress=False, reference_stats=reference, noise_keys=noise_keys)  # fmt: skip
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".tmp").write_text(json.dumps(result))
     out.with_suffix(".tmp").rename(out)
@@ -158,9 +181,10 @@ def per_task_outcomes(result: dict[str, Any], name: str, n_episodes: int) -> tup
 
 def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launcher: str = "local") -> dict[str, Any]:
     preset, start = PRESETS[preset_name], started()
-    data = work_dir / f"{preset.tasks.replace(',', '+')}_{preset.demos}x{preset.held_out}"
-    train_root = collect_demos(data / "train", preset.tasks, preset.demos, TRAIN_SEED)
-    val_root = collect_demos(data / "val", preset.tasks, preset.held_out, VAL_SEED)
+    camera = f"_cam{preset.image_size}_{preset.state}" if preset.image_size else ""
+    data = work_dir / f"{preset.tasks.replace(',', '+')}_{preset.demos}x{preset.held_out}{camera}"
+    train_root = collect_demos(data / "train", preset, preset.demos, TRAIN_SEED)
+    val_root = collect_demos(data / "val", preset, preset.held_out, VAL_SEED)
     # BC is a reference row: one training seed (the comparison the targets ask about is LatentFB vs MDN)
     models = [
         (label, head, seed) for label, head in HEADS.items() for seed in preset.seeds[: 1 if head == "bc" else None]
@@ -182,7 +206,7 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
     result = {
         "benchmark": "multitask",
         "preset": preset_name,
-        "settings": {**asdict(preset), "heads": HEADS, "model": MODEL, "eval_seed": EVAL_SEED},
+        "settings": {**asdict(preset), "heads": HEADS, "model": {**MODEL, **preset.model}, "eval_seed": EVAL_SEED},
         "tasks": tasks,
         "demos": {
             "train": LeRobotDataset(REPO_ID, root=train_root).num_episodes,
@@ -217,12 +241,20 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
     settings, tasks, scales = result["settings"], result["tasks"], result["settings"]["scales"]
     arms = {label: np.array(s, dtype=bool) for label, s in result["success"].items()}  # (seeds, tasks, σ, ep)
     n_ep = next(iter(arms.values())).shape[-1]
-    lines = ["# Multi-task MetaWorld (MT10): one policy per head, state + task string", "", *header(result), "",
+    camera, noise_keys = settings.get("image_size", 0), settings.get("noise_keys")  # absent: the state variant
+    title = (f"{camera}² camera + 4-d agent_pos + task string (the smaller image variant)" if camera
+             else "state + task string")  # fmt: skip
+    noise = (
+        "Gaussian on " + ", ".join(noise_keys) + ", σ × the training frames' per-channel std, clamped to [0, 1]"
+        if noise_keys
+        else "Gaussian on the whole 39-d state, σ × the clean training demos' per-dimension std"
+    )
+    lines = [f"# Multi-task MetaWorld ({settings['tasks']}): one policy per head, {title}", "", *header(result), "",
              f"- tasks: {len(tasks)} ({settings['tasks']}); demos: {result['demos']['train']} training, "
              f"{result['demos']['held_out']} held-out (successful expert episodes); training seeds "
              f"{', '.join(f'{label} {len(a)}' for label, a in arms.items())}; {n_ep} episodes per task, seed and σ "
              f"(episode seeds {settings['eval_seed']}…, the same for every head)",
-             "- noise: Gaussian on the whole 39-d state, σ × the clean training demos' per-dimension std",
+             f"- noise: {noise}",
              *training_lines(result["training"], settings["plateau"]["max_steps"]),
              "", "## Table I: success at σ = 0, per task (pooled over seeds; Wilson 95% CI)", "",
              "| task | " + " | ".join(arms) + " |", "|---|" + "---:|" * len(arms)]  # fmt: skip
@@ -360,6 +392,9 @@ BENCHMARK = Benchmark(
     default_preset="default",
     run=run,
     write_report=write_report,
-    output_dir=lambda preset: Path("benchmarks/multitask") if preset == "default" else Path("outputs/multitask"),
+    output_dir=lambda preset: {
+        "default": Path("benchmarks/multitask"),
+        "image": Path("benchmarks/multitask/image"),
+    }.get(preset, Path("outputs/multitask") / preset),
     work_dir=Path("outputs/bench/multitask"),
 )

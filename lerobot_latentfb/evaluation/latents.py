@@ -17,6 +17,7 @@ from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.loading import LoadedPolicy
 from lerobot_latentfb.history import history_indices
+from lerobot_latentfb.training import frame_columns
 
 SOURCES = ("posterior", "prior")
 
@@ -55,10 +56,11 @@ def check_features(config: LatentFBConfig, dataset: LeRobotDataset) -> None:
     wanted = {k: tuple(config.input_features[k].shape) for k in config.state_keys}
     wanted[ACTION] = (config.action_dim,)
     found = {k: tuple(dataset.features[k]["shape"]) for k in wanted if k in dataset.features}
-    if found != wanted:
+    cameras = [k for k in config.image_keys if k not in dataset.features]
+    if found != wanted or cameras:
         raise LatentFBError(
             "dataset.features",
-            f"the policy's features {wanted}",
+            f"the policy's features {wanted} and its cameras {config.image_keys}",
             f"{found} (dataset keys {sorted(dataset.features)})",
             "analyse the policy on the kind of dataset it was trained on",
         )
@@ -76,10 +78,10 @@ def encode_episodes(
     policy, config = checkpoint.policy, checkpoint.policy.config
     check_features(config, dataset)
     hf = dataset.hf_dataset.with_format("numpy")
-    columns = {key: np.stack(hf[key]).astype(np.float32) for key in [*config.state_keys, ACTION]}
+    keys = [*config.state_keys, *config.image_keys, ACTION]
+    columns = {key: value.numpy() for key, value in frame_columns(dataset, keys).items()}
     episode_index = np.asarray(hf["episode_index"])
     order = np.lexsort((np.asarray(hf["frame_index"]), episode_index))
-    columns = {key: value[order] for key, value in columns.items()}
     episode_index, task_index = episode_index[order], np.asarray(hf["task_index"])[order]
     tasks = {int(i): str(t) for t, i in zip(dataset.meta.tasks.index, dataset.meta.tasks["task_index"], strict=True)}
 
