@@ -40,6 +40,6 @@ bench-latency: install
 	$(BIN)/latentfb-bench --benchmark=latency
 
 # LeRobot's lerobot-eval --env.type=libero (LIBERO-GOAL) runs a latentfb policy: in its own venv, .venv-libero
-# (robosuite 1.4 needs an older MuJoCo than the main venv's MetaWorld). Writes benchmarks/libero_smoke.md. Not in CI.
+# (hf-libero pins MuJoCo < 3.4, older than the main venv's). Writes benchmarks/libero_smoke.md. Not in CI.
 libero-smoke:
 	PYTHON=$(PYTHON) bash scripts/libero_smoke.sh

@@ -2,8 +2,8 @@
 # LIBERO smoke run (issue 8, item 5): LeRobot's own `lerobot-eval --env.type=libero --env.task=libero_goal` runs a
 # latentfb policy, offline, on CPU. One command: `make libero-smoke` (or `bash scripts/libero_smoke.sh`).
 #
-# In a SEPARATE venv, .venv-libero: LIBERO's robosuite 1.4 needs mujoco < 3.4, the main venv's MetaWorld env a newer
-# one. Steps: install (once) → LIBERO config → record a tiny LIBERO-GOAL dataset from the real env → lerobot-train
+# In a SEPARATE venv, .venv-libero: hf-libero (robosuite 1.4) pins mujoco < 3.4, older than the main venv's.
+# Steps: install (once) → LIBERO config → record a tiny LIBERO-GOAL dataset from the real env → lerobot-train
 # → lerobot-eval → benchmarks/libero_smoke.md. Scratch files go to outputs/libero/ (ignored by git).
 # This shows the pipeline runs; it does not train a policy that solves LIBERO (success 0 is expected).
 set -euo pipefail
