@@ -33,6 +33,9 @@ HEAD_TEXT = {
 SETTINGS = ("head", "n_skills", "latent_dim", "hidden_dims", "n_obs_steps", "n_latent_samples", "recon_weight",
             "action_weight", "kl_z_weight", "kl_delta_weight", "action_std_floor", "sample_latent", "skill_selection",
             "sample_action", "skill_persistence", "optimizer_lr", "format_version")  # fmt: skip
+# Shown when the policy reads cameras or task strings (a state-only card stays as it was).
+CONTEXT_SETTINGS = ("vision_backbone", "image_feature_dim", "resize_shape", "crop_shape", "task_encoder",
+                    "text_encoder_path")  # fmt: skip
 PLOT = "robustness.png"
 
 
@@ -69,7 +72,12 @@ def model_card(
         datasets=dataset_repo_id, model_name=f"latentfb ({config.head})",
     )  # fmt: skip
     repo = repo_id or "<user>/<name>"
-    settings = "\n".join(f"| `{k}` | `{getattr(config, k)}` |" for k in SETTINGS)
+    shown = SETTINGS + (CONTEXT_SETTINGS if config.image_keys or config.uses_task else ())
+    settings = "\n".join(f"| `{k}` | `{getattr(config, k)}` |" for k in shown)
+    # The text model is not in the checkpoint (backbones.FrozenTextEncoder): a user must be told to bring it.
+    text_model = [f"- task strings are encoded by a local text model that is **not** in this repo (trained with "
+                  f"`{config.text_encoder_path}`): save the same model to a folder and pass "
+                  "`--policy.text_encoder_path=<folder>`"] if config.task_encoder == "text" else []  # fmt: skip
     text = [
         "---", data.to_yaml(), "---", "", f"# {repo}: latentfb policy, head `{config.head}`", "",
         f"A LeRobot policy from the lerobot-latentfb plugin (distribution `lerobot_policy_latentfb`), the "
@@ -79,7 +87,7 @@ def model_card(
         "## Data and training", "",
         f"- dataset: `{dataset_repo_id or 'unknown'}`",
         f"- inputs: {sorted(config.input_features)}; output: {sorted(config.output_features)}",
-        f"- training command: `{train_command or 'unknown'}`",
+        f"- training command: `{train_command or 'unknown'}`", *text_model,
         "- `train_config.json` (when present) reproduces the run: `lerobot-train --config_path=train_config.json`", "",
         *(robustness_lines(robustness, plot) if robustness else []),
         "## Use", "", "```bash", "pip install lerobot_policy_latentfb  # the plugin",

@@ -110,3 +110,13 @@ def test_text_encoder_errors_no_path_missing_folder_and_missing_task(tmp_path, t
     policy = LatentFBPolicy(camera_config(task_encoder="text", text_encoder_path=text_model))
     with raises("task.*task_encoder=text"):
         policy.select_action(camera_batch(1))
+
+
+def test_model_card_names_the_camera_settings_and_the_text_model_it_needs(text_model):
+    from lerobot_latentfb.hub import model_card
+
+    card = str(model_card(camera_config(task_encoder="text", text_encoder_path=text_model, crop_shape=(12, 12)),
+                          "me/cam", "local/cam", "lerobot-train ..."))  # fmt: skip
+    assert "| `vision_backbone` | `small_cnn` |" in card and "| `crop_shape` | `(12, 12)` |" in card
+    assert "**not** in this repo" in card and "--policy.text_encoder_path" in card
+    assert "vision_backbone" not in str(model_card(small_config(), "me/s", "local/s", "lerobot-train ..."))
