@@ -155,6 +155,9 @@ def eval_job(ckpt: Path, name: str, preset: Preset, reference: Path, out: Path) 
 def skills_of(ckpt: Path, val_root: Path) -> dict[str, Any]:
     """Table III statistics and per-task usage on the held-out demos, from the skill posterior q(δ|z,u)."""
     loaded = load_policy("model", ckpt, None, "cpu", skills=True)
+    # LatentFB infers with z ~ q(z|o) (its shipped execution): seeded, so a rerun gives the same statistics (they
+    # moved in the third decimal between runs before).
+    torch.manual_seed(0)
     episodes = encode_episodes(loaded, LeRobotDataset(REPO_ID, root=val_root), "posterior", progress=False)
     summary = skill_summary(episodes, loaded.policy.config.n_skills)
     usage = np.array([t["usage"] for t in summary["per_task"].values()], dtype=np.float64)
@@ -349,6 +352,10 @@ def targets(means: dict[str, float], comparison: dict, skills: dict[str, Any]) -
     gap = means["LatentFB"] - means["MDN"]
     verdict = {True: "met", False: "NOT met"}
     lines = [
+        "",
+        "Met / NOT met is judged on the point estimate; the paired 95% interval says whether the run could tell the "
+        "difference from 0.",
+        "",
         f"- LatentFB average success ≥ MDN + 10 points: {pct(gap)} points, paired [{pct(s0['low'])}, "
         f"{pct(s0['high'])}] → {verdict[gap >= 0.10]}",
         f"- LatentFB average success ≥ 90%: {pct(means['LatentFB'])}% → {verdict[means['LatentFB'] >= 0.90]}",
@@ -360,9 +367,10 @@ def targets(means: dict[str, float], comparison: dict, skills: dict[str, Any]) -
         if diff is None:
             continue
         d, low, high = diff
-        told = "higher" if low > 0 else "lower" if high < 0 else NO_DIFFERENCE
+        told = "higher: the interval excludes 0" if low > 0 else "lower: the interval excludes 0" if high < 0 \
+            else NO_DIFFERENCE  # fmt: skip
         lines.append(f"- Table III direction, {what} than MDN: LatentFB − MDN {d:+.3f} [{low:+.3f}, {high:+.3f}] over "
-                     f"the held-out episodes → {verdict[d > 0]} ({told})")  # fmt: skip
+                     f"the held-out episodes → {verdict[d > 0]} on the point estimate ({told})")  # fmt: skip
     return lines
 
 
