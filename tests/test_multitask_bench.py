@@ -30,6 +30,11 @@ def test_tiny_multitask_preset_through_the_command(tmp_path, capsys):
     assert (out / "skill_usage.png").is_file()
     main([*args, "--report_only=true"])  # re-rendered from results.json alone
     assert "re-rendered from results.json" in (out / "RESULTS.md").read_text()
+    assert result["reused"] == {"trained": [], "evaluated": []} and "earlier run" not in md
+    main(args)  # a rerun trains and evaluates nothing again, and says so
+    again = json.loads((out / "results.json").read_text())
+    assert again["success"] == result["success"] and again["reused"]["trained"] == list(result["training"])
+    assert "read from an earlier run of this command" in (out / "RESULTS.md").read_text()
     capsys.readouterr()
 
 

@@ -192,13 +192,21 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
     models = [
         (label, head, seed) for label, head in HEADS.items() for seed in preset.seeds[: 1 if head == "bc" else None]
     ]
-    ckpts = run_jobs(train_job, [(head, seed, train_root, val_root, preset, data / "train_runs" / f"{label}_s{seed}")
-                                 for label, head, seed in models], preset.workers, launcher, "train")  # fmt: skip
+    runs = [data / "train_runs" / f"{label}_s{seed}" for label, _, seed in models]
+    # What an earlier run of this command left (deterministic training, cached evaluations): the report says it, so
+    # its wall time is read as this run's share only.
+    reused = [f"{label}_s{seed}" for (label, _, seed), out in zip(models, runs, strict=True)
+              if reusable(out, preset.plateau)]  # fmt: skip
+    ckpts = run_jobs(train_job, [(head, seed, train_root, val_root, preset, out)
+                                 for (_, head, seed), out in zip(models, runs, strict=True)],
+                     preset.workers, launcher, "train")  # fmt: skip
     cache = data / "eval" / f"{EVAL_SEED}_{preset.episodes}x{'-'.join(map(str, preset.scales))}"
     # one evaluation per trained model: the file names the steps it was trained for, so a retrained model is new
     steps = [json.loads((Path(c).parent / "training_log.json").read_text())["settings"]["steps"] for c in ckpts]
-    evals = run_jobs(eval_job, [(ckpt, f"{label}_s{seed}", preset, train_root, cache / f"{label}_s{seed}_{n}steps.json")
-                                for (label, _, seed), ckpt, n in zip(models, ckpts, steps, strict=True)],
+    eval_files = [cache / f"{label}_s{seed}_{n}steps.json" for (label, _, seed), n in zip(models, steps, strict=True)]
+    cached = [f"{label}_s{seed}" for (label, _, seed), f in zip(models, eval_files, strict=True) if f.is_file()]
+    evals = run_jobs(eval_job, [(ckpt, f"{label}_s{seed}", preset, train_root, f)
+                                for (label, _, seed), ckpt, f in zip(models, ckpts, eval_files, strict=True)],
                      preset.workers, launcher, "evaluate")  # fmt: skip
     outcomes: dict[str, list[np.ndarray]] = {}
     for (label, _, seed), result in zip(models, evals, strict=True):
@@ -226,6 +234,7 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
             for (label, head, seed), ckpt in zip(models, ckpts, strict=True)
             if head != "bc"
         },  # fmt: skip
+        "reused": {"trained": reused, "evaluated": cached},
         "training": {
             f"{label}_s{seed}": json.loads((Path(ckpt).parent / "training_log.json").read_text())["settings"]
             for (label, _, seed), ckpt in zip(models, ckpts, strict=True)
@@ -258,7 +267,7 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
              f"{', '.join(f'{label} {len(a)}' for label, a in arms.items())}; {n_ep} episodes per task, seed and σ "
              f"(episode seeds {settings['eval_seed']}…, the same for every head)",
              f"- noise: {noise}",
-             *training_lines(result["training"], settings["plateau"]["max_steps"]),
+             *training_lines(result["training"], settings["plateau"]["max_steps"]), *reuse_lines(result),
              "", "## Table I: success at σ = 0, per task (pooled over seeds; Wilson 95% CI)", "",
              "| task | " + " | ".join(arms) + " |", "|---|" + "---:|" * len(arms)]  # fmt: skip
     for k, task in enumerate(tasks):
@@ -328,6 +337,17 @@ def training_lines(training: dict[str, Any], cap: int) -> list[str]:
         return [line]
     return [line, f"- **{len(capped)} of {len(training)} models stopped at the {cap}-step cap while still improving on "
                   f"the held-out demos: {', '.join(capped)}.**"]  # fmt: skip
+
+
+def reuse_lines(result: dict[str, Any]) -> list[str]:
+    """Which models and evaluations came from an earlier run of the command (none: no line)."""
+    reused = result.get("reused") or {"trained": [], "evaluated": []}
+    pairs = (("models", reused["trained"]), ("evaluations", reused["evaluated"]))
+    parts = [f"{what}: {', '.join(names)}" for what, names in pairs if names]
+    if not parts:
+        return []
+    return [f"- read from an earlier run of this command (training is deterministic; the wall time above is this "
+            f"run's share): {'; '.join(parts)}"]  # fmt: skip
 
 
 def episode_difference(skills: dict[str, Any], stat: str, n_boot: int = 2000) -> tuple[float, float, float] | None:
