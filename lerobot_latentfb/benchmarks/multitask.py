@@ -250,7 +250,8 @@ def pct(x: float) -> str:
 
 def write_report(result: dict[str, Any], output_dir: Path) -> Path:
     """RESULTS.md and skill_usage.png from results.json alone."""
-    settings, tasks, scales = result["settings"], result["tasks"], result["settings"]["scales"]
+    settings, tasks = result["settings"], result["tasks"]
+    scales = list(settings["scales"])  # a tuple in a fresh run, a list from results.json: one way in the report
     arms = {label: np.array(s, dtype=bool) for label, s in result["success"].items()}  # (seeds, tasks, σ, ep)
     n_ep = next(iter(arms.values())).shape[-1]
     camera, noise_keys = settings.get("image_size", 0), settings.get("noise_keys")  # absent: the state variant
