@@ -2,8 +2,9 @@
 
 MetaWorld MT10 stands in for LIBERO-GOAL's 10 tasks: ONE multi-task policy per head (LatentFB vs MDN on the same
 backbone, BC as a reference row), conditioned on each frame's task string through the task-embedding table, on
-the full 39-d MetaWorld state (`--env.type=metaworld_state`: the state + language variant; no camera, which this
-machine cannot train in the budget). Per head and training seed it reports:
+the full 39-d MetaWorld state (`--env.type=metaworld_state`: the state + language variant, `--preset=default`), or
+on LeRobot's metaworld observation at 64² (the smaller image variant, `--preset=image`: 3 tasks, because MuJoCo
+renders ~35 frames/s on this CPU). Per head and training seed it reports:
   - per-task success with Wilson CIs and the average over tasks (Table I);
   - robustness AUC under Gaussian observation noise, σ × the clean demos' per-dimension std on the whole state
     (the project's one noise definition), per task and averaged (Table II), with paired-bootstrap CIs of
