@@ -201,6 +201,8 @@ class LatentFBConfig(PreTrainedConfig):
             raise LatentFBError("policy.text_encoder_path", "a local text-model folder with task_encoder=text",
                                 repr(self.text_encoder_path), "pass --policy.text_encoder_path=<folder>, or "
                                 "--policy.task_encoder=table")  # fmt: skip
+        if self.crop_shape is not None:
+            self.crop_shape = tuple(self.crop_shape)
         if self.resize_shape is not None:
             self.resize_shape = tuple(self.resize_shape)
             if len(self.resize_shape) != 2 or min(self.resize_shape) < 8:
@@ -271,7 +273,6 @@ class LatentFBConfig(PreTrainedConfig):
             raise LatentFBError("policy.resize_shape", "one (H, W) for every camera (they share one encoder)",
                                 f"camera shapes {shapes}", "pass e.g. --policy.resize_shape='[96,96]'")  # fmt: skip
         if self.crop_shape is not None and shapes:
-            self.crop_shape = tuple(self.crop_shape)
             frame = self.image_shape[1:]
             if len(self.crop_shape) != 2 or not all(1 <= c <= f for c, f in zip(self.crop_shape, frame, strict=True)):
                 raise LatentFBError("policy.crop_shape", f"(h, w) within the camera frame {frame} (after resize)",

@@ -37,6 +37,7 @@ class LatentFB(nn.Module):
         if config.task_encoder == "text":
             self.text = FrozenTextEncoder(config.text_encoder_path)
             self.text_projection = nn.Linear(self.text.dim, config.task_embedding_dim)
+        self.has_context = bool(config.image_keys) or config.uses_task  # cameras or a task: `observation` runs
         trunk_dim = config.obs_dim + (config.task_embedding_dim if config.uses_task else 0)
         self.backbone = StateBackbone(config.state_keys, trunk_dim, config.hidden_dims, config.n_obs_steps)
         feature_dim = self.backbone.feature_dim
@@ -45,7 +46,7 @@ class LatentFB(nn.Module):
     def features(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
         """The current observation vector o (B, D) and the backbone features h."""
         obs = self.backbone.observation_vector(batch)
-        if self.images is None and self.tasks is None and self.text is None:
+        if not self.has_context:
             return self.backbone.current_observation(obs), self.backbone(obs)
         obs, trunk_input = self.observation(obs, batch)
         return obs, self.backbone(trunk_input)
@@ -144,7 +145,6 @@ class LatentFBPolicy(PreTrainedPolicy):
         self.model = LatentFB(config)
         # Read on every select_action: computed once here (the config properties rebuild the list on each access)
         self.image_keys = config.image_keys
-        self.has_context = bool(self.image_keys) or config.uses_task  # cameras or a task: LatentFB.observation
         self.training_forwards = 0  # training-mode forward calls: the step a non-finite loss names
         self.reset()
 
@@ -290,7 +290,7 @@ class LatentFBPolicy(PreTrainedPolicy):
                 self._obs_queue.append(obs)
             self._obs_queue.append(obs)
             obs = torch.stack(list(self._obs_queue), dim=1)  # (B, T, D)
-        if self.has_context:
+        if model.has_context:
             obs = model.observation(obs, batch)[1]
         h = model.backbone(obs)
         if not cfg.has_skills:

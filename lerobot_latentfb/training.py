@@ -27,12 +27,17 @@ from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
 from lerobot_latentfb.processor_latentfb import make_latentfb_pre_post_processors
 
 
+def frame_order(dataset: LeRobotDataset) -> tuple[np.ndarray, np.ndarray]:
+    """(order, episode index per row): the permutation that sorts the frames by (episode, frame)."""
+    episode_index = np.asarray(dataset.hf_dataset["episode_index"])
+    return np.lexsort((np.asarray(dataset.hf_dataset["frame_index"]), episode_index)), episode_index
+
+
 def frame_columns(dataset: LeRobotDataset, keys: list[str]) -> dict[str, torch.Tensor]:
     """The `keys` columns of every frame in (episode, frame) order, float: images decoded to (C, H, W) in [0, 1] as
     policies get them. Video features are refused (they are decoded per batch by lerobot-train, not held here)."""
     columns = dataset.hf_dataset.with_format("torch")
-    episode_index = np.asarray(dataset.hf_dataset["episode_index"])
-    order = np.lexsort((np.asarray(dataset.hf_dataset["frame_index"]), episode_index))
+    order = frame_order(dataset)[0]
     videos = [k for k in keys if dataset.meta.features[k]["dtype"] == "video"]
     if videos:
         raise LatentFBError(videos[0], "state or image features (frames held in memory)", "a video feature",
@@ -50,8 +55,7 @@ def normalised_frames(dataset: LeRobotDataset, preprocess, n_obs_steps: int = 1)
     """Every frame's state inputs and action, through the policy preprocessor (normalised); with
     `n_obs_steps` > 1 each observation is the (n_obs_steps, D) history ending at that frame."""
     keys = [k for k in dataset.meta.features if k.startswith("observation.") or k == "action"]
-    episode_index = np.asarray(dataset.hf_dataset["episode_index"])
-    order = np.lexsort((np.asarray(dataset.hf_dataset["frame_index"]), episode_index))
+    order, episode_index = frame_order(dataset)
     normalised = preprocess(frame_columns(dataset, keys))
     frames = {k: normalised[k] for k in keys}  # the pipeline also adds non-tensor bookkeeping entries
     if dataset.meta.tasks is not None:  # each frame's task string, for task conditioning (unused otherwise)

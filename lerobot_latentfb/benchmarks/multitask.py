@@ -78,7 +78,6 @@ class Preset:
 
 PRESETS = {
     "default": Preset(),  # the committed benchmarks/multitask results
-    # The pipeline in about a minute (tests): two tasks, a few training steps, 30-step episodes.
     # The smaller image variant: LeRobot's metaworld observation (4-d agent_pos + the corner2 camera) at 64², with
     # the camera as the noisy sensor. Three tasks whose object positions vary per episode (the camera must see
     # them), 20 demos each, 150-step episodes (their experts finish in 66–89 on average, 93 at most) and a 20k cap
@@ -98,6 +97,10 @@ PRESETS = {
                          noise_keys=("observation.image",),
                          plateau=Plateau(eval_every=5, patience=1, min_steps=5, max_steps=10)),
 }  # fmt: skip
+
+
+# Where the presets with committed results write them (the others: outputs/multitask/<preset>).
+COMMITTED = {"default": Path("benchmarks/multitask"), "image": Path("benchmarks/multitask/image")}
 
 
 def collect_demos(root: Path, preset: Preset, n: int, seed: int) -> Path:
@@ -422,9 +425,6 @@ BENCHMARK = Benchmark(
     default_preset="default",
     run=run,
     write_report=write_report,
-    output_dir=lambda preset: {
-        "default": Path("benchmarks/multitask"),
-        "image": Path("benchmarks/multitask/image"),
-    }.get(preset, Path("outputs/multitask") / preset),
+    output_dir=lambda preset: COMMITTED.get(preset, Path("outputs/multitask") / preset),
     work_dir=Path("outputs/bench/multitask"),
 )

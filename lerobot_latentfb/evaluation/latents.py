@@ -17,7 +17,7 @@ from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.loading import LoadedPolicy
 from lerobot_latentfb.history import history_indices
-from lerobot_latentfb.training import frame_columns
+from lerobot_latentfb.training import frame_columns, frame_order
 
 SOURCES = ("posterior", "prior")
 
@@ -77,12 +77,10 @@ def encode_episodes(
     source = check_source(source)
     policy, config = checkpoint.policy, checkpoint.policy.config
     check_features(config, dataset)
-    hf = dataset.hf_dataset.with_format("numpy")
     keys = [*config.state_keys, *config.image_keys, ACTION]
     columns = {key: value.numpy() for key, value in frame_columns(dataset, keys).items()}
-    episode_index = np.asarray(hf["episode_index"])
-    order = np.lexsort((np.asarray(hf["frame_index"]), episode_index))
-    episode_index, task_index = episode_index[order], np.asarray(hf["task_index"])[order]
+    order, episode_index = frame_order(dataset)
+    episode_index, task_index = episode_index[order], np.asarray(dataset.hf_dataset["task_index"])[order]
     tasks = {int(i): str(t) for t, i in zip(dataset.meta.tasks.index, dataset.meta.tasks["task_index"], strict=True)}
 
     inputs = columns
