@@ -22,33 +22,9 @@ from tqdm import tqdm
 
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.errors import LatentFBError
-from lerobot_latentfb.history import history_indices
+from lerobot_latentfb.frames import frame_columns, frame_order, history_indices
 from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
 from lerobot_latentfb.processor_latentfb import make_latentfb_pre_post_processors
-
-
-def frame_order(dataset: LeRobotDataset) -> tuple[np.ndarray, np.ndarray]:
-    """(order, episode index per row): the permutation that sorts the frames by (episode, frame)."""
-    episode_index = np.asarray(dataset.hf_dataset["episode_index"])
-    return np.lexsort((np.asarray(dataset.hf_dataset["frame_index"]), episode_index)), episode_index
-
-
-def frame_columns(dataset: LeRobotDataset, keys: list[str]) -> dict[str, torch.Tensor]:
-    """The `keys` columns of every frame in (episode, frame) order, float: images decoded to (C, H, W) in [0, 1] as
-    policies get them. Video features are refused (they are decoded per batch by lerobot-train, not held here)."""
-    columns = dataset.hf_dataset.with_format("torch")
-    order = frame_order(dataset)[0]
-    videos = [k for k in keys if dataset.meta.features[k]["dtype"] == "video"]
-    if videos:
-        raise LatentFBError(videos[0], "state or image features (frames held in memory)", "a video feature",
-                            "train on this dataset with lerobot-train, which decodes videos per batch")  # fmt: skip
-    images = {k for k in keys if dataset.meta.features[k]["dtype"] == "image"}
-
-    def column(key: str) -> torch.Tensor:  # the torch format decodes images to uint8 (C, H, W); policies get [0, 1]
-        values = torch.stack(list(columns[key]))[order]
-        return values.float() / 255 if key in images else values.float()
-
-    return {k: column(k) for k in keys}
 
 
 def normalised_frames(dataset: LeRobotDataset, preprocess, n_obs_steps: int = 1) -> dict[str, torch.Tensor]:

@@ -10,9 +10,9 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_latentfb.datasets.letters import write_letters_dataset
 from lerobot_latentfb.errors import LatentFBError
-from lerobot_latentfb.evaluation.skill_report import trajectory_views
 from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
 from lerobot_latentfb.processor_latentfb import make_latentfb_pre_post_processors
+from lerobot_latentfb.reports.skill_report import trajectory_views
 from lerobot_latentfb.scripts import skills, stability
 from lerobot_latentfb.scripts.cli import parse
 
@@ -139,7 +139,7 @@ def test_trajectory_views():
 
 
 def test_history_indices_repeat_each_episodes_first_frame():
-    from lerobot_latentfb.history import history_indices
+    from lerobot_latentfb.frames import history_indices
 
     window = history_indices(np.array([0, 0, 0, 1, 1]), n_steps=3)
     np.testing.assert_array_equal(window, [[0, 0, 0], [0, 0, 1], [0, 1, 2], [3, 3, 3], [3, 3, 4]])

@@ -1,4 +1,4 @@
-"""latentfb-bench's registry: every benchmark through the one command; the old scripts name it; bad names error."""
+"""latentfb-bench's registry: every benchmark through the one command, imported when asked for; bad names error."""
 
 import json
 import subprocess
@@ -11,12 +11,11 @@ from lerobot_latentfb.benchmarks import BENCHMARKS, get_benchmark
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.scripts.bench import BenchConfig, main, run
 
-ROOT = Path(__file__).parents[1]
-
 
 def test_registry_presets_and_default_folders():
     assert set(BENCHMARKS) >= {"fetchpush", "skills", "writing", "multitask", "latency", "soak"}
-    for name, benchmark in BENCHMARKS.items():
+    for name in BENCHMARKS:
+        benchmark = get_benchmark(name)
         assert benchmark.default_preset in benchmark.presets, name
     assert get_benchmark("fetchpush").output_dir("quick") == Path("benchmarks/fetchpush/quick")
     assert get_benchmark("fetchpush").results_file("study") == "study.json"
@@ -36,12 +35,15 @@ def test_unknown_benchmark_or_preset_lists_the_known_ones(capsys):
         main(["--preset=nope"])
 
 
-@pytest.mark.parametrize("name", ["skills", "writing"])
-def test_old_scripts_name_the_new_command(name):
-    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / name / "run.py")], capture_output=True,
-                            text=True, timeout=60)  # fmt: skip
-    assert result.returncode == 1
-    assert f"latentfb-bench --benchmark={name} --preset=default" in result.stderr
+def test_the_command_imports_only_the_benchmark_it_runs():
+    # The registry is lazy: parsing the command and fetching one benchmark leaves the others (and their
+    # dependencies: MetaWorld, Diffusion, the report writers of other benchmarks) unimported.
+    code = ("import sys; from lerobot_latentfb.scripts import bench; from lerobot_latentfb.benchmarks import "
+            "get_benchmark; get_benchmark('soak'); print(sorted(m for m in sys.modules if m.startswith("
+            "'lerobot_latentfb.benchmarks.')))")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    loaded = {m.rsplit(".", 1)[1] for m in eval(out.stdout)}
+    assert "soak" in loaded and not loaded & {"fetchpush", "multitask", "writing", "skills", "latency", "study"}
 
 
 @pytest.mark.parametrize("name", ["skills", "writing"])

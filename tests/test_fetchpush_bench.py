@@ -4,10 +4,10 @@ import json
 
 import pytest
 
+from lerobot_latentfb.benchmarks import fetchpush as bench
+from lerobot_latentfb.benchmarks import study
 from lerobot_latentfb.errors import LatentFBError
-from lerobot_latentfb.evaluation import fetchpush_bench as bench
-from lerobot_latentfb.evaluation import study
-from lerobot_latentfb.evaluation.fetchpush_report import write_results
+from lerobot_latentfb.reports.fetchpush_report import write_results
 from lerobot_latentfb.training import Plateau
 
 
@@ -92,7 +92,7 @@ def test_ray_launcher_gives_the_local_pools_results(tmp_path):
 
 
 def test_a_cache_root_made_under_another_protocol_is_refused(tmp_path):
-    from lerobot_latentfb.evaluation.pipeline import open_cache
+    from lerobot_latentfb.benchmarks.fetchpush_arms import open_cache
 
     protocol = bench.PRESETS["quick"].protocol
     root = open_cache(tmp_path, protocol)

@@ -16,10 +16,10 @@ from lerobot.policies.factory import make_pre_post_processors
 
 from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
 from lerobot_latentfb.errors import LatentFBError
-from lerobot_latentfb.evaluation.report import write_report
 from lerobot_latentfb.evaluation.robustness import evaluate_robustness
 from lerobot_latentfb.hub import model_card
 from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
+from lerobot_latentfb.reports.robustness_report import write_report
 from lerobot_latentfb.scripts.push import main as push_main
 
 BIN = Path(sys.executable).parent

@@ -17,8 +17,8 @@ from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
 from lerobot_latentfb.envs import FetchPushEnvConfig
 from lerobot_latentfb.envs.writing import WritingEnvConfig
 from lerobot_latentfb.errors import LatentFBError
-from lerobot_latentfb.evaluation.frechet_report import write_frechet_report
 from lerobot_latentfb.evaluation.latent_frechet import SWEEPS, evaluate_latent_frechet, hold_end
+from lerobot_latentfb.reports.frechet_report import write_frechet_report
 from lerobot_latentfb.training import train_in_memory
 
 HEADS = ("latentfb", "mdn")

@@ -26,8 +26,8 @@ from lerobot_latentfb.envs.writing import WritingEnvConfig
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation import rollouts
 from lerobot_latentfb.evaluation.noise import ActionNoiseStep, ObservationNoiseStep, load_normalizer_stats
-from lerobot_latentfb.evaluation.report import markdown
 from lerobot_latentfb.evaluation.robustness import EXPERT_NAME, env_token_keys, evaluate_robustness
+from lerobot_latentfb.reports.robustness_report import markdown
 from lerobot_latentfb.training import train_in_memory
 
 SEED = 1000

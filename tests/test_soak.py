@@ -8,7 +8,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
 from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
-from lerobot_latentfb.soak import adversarial, soak
+from lerobot_latentfb.evaluation.soak import adversarial, soak
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,9 @@ import json
 
 import pytest
 
-from lerobot_latentfb.evaluation import pipeline, study
+from lerobot_latentfb.benchmarks import fetchpush_arms as pipeline
+from lerobot_latentfb.benchmarks import study
+from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.scripts.bench import main as bench_main
 
 
@@ -17,7 +19,7 @@ def test_canonical_settings_give_one_label_per_configuration():
     assert a == b == (("kl_z_weight", 1.0), ("recon_weight", 1.0))
     model = pipeline.Model("latentfb", "dart", a, 0.25, 2)
     assert model.label == "latentfb_dart_f25_kl_z_weight=1.0_recon_weight=1.0" and model.name.endswith("_s2")
-    cfg = pipeline.config_for(model)
+    cfg = LatentFBConfig(head=model.head, **pipeline.settings_for(model))
     assert (cfg.recon_weight, cfg.kl_z_weight, cfg.optimizer_lr) == (1.0, 1.0, 1e-3)
 
 

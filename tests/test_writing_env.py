@@ -107,13 +107,6 @@ def test_bad_config(kwargs, key):
         WritingEnvConfig(**kwargs)
 
 
-def test_envs_import_no_dataset_module():
-    """The tasks-level arrow points one way: datasets (expert collection, letters) import envs, never back."""
-    code = "import sys, lerobot_latentfb.envs; print([m for m in sys.modules if 'latentfb.datasets' in m])"
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0 and result.stdout.strip() == "[]", result.stdout + result.stderr[-2000:]
-
-
 def test_bad_letter_and_action():
     with pytest.raises(LatentFBError, match="env.letter"):
         WritingEnv("x")

@@ -1,9 +1,6 @@
-"""What every benchmark shares: the `Benchmark` record the registry lists, the fixed-budget training job, the
-results file; the provenance header of every report (command, commit, machine, wall time) is re-exported.
-
-Collecting FetchPush demos, running jobs in a process pool or on Ray, and training are the shared core's
-(`evaluation/pipeline.py`, `training.py`); provenance and the header are `provenance.py`'s, shared with the
-evaluation reports. This module only binds them.
+"""What every benchmark shares: the `Benchmark` record the registry lists, the episode-seed ranges, the settings
+several benchmarks pin, and the results file; the provenance header of every report (command, commit, machine,
+wall time) is re-exported. The jobs they run (collect, train, robustness) and where they run are `jobs.py`'s.
 """
 
 import json
@@ -12,17 +9,22 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import datasets
-import torch
-from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.errors import LatentFBError
-from lerobot_latentfb.evaluation.pipeline import run_jobs
 from lerobot_latentfb.provenance import header, provenance, started  # noqa: F401  (the benchmarks' imports)
-from lerobot_latentfb.training import train_in_memory
 
 RESULTS_JSON = "results.json"
+
+# Episode seeds, one range per purpose; every benchmark's training demos use seeds 0 ….
+TUNING_SEED = 100_000  # tuning episodes, where decisions are made (multitask: its held-out demos)
+EVAL_SEED = 200_000  # evaluation episodes of the FetchPush tables and the writing benchmark
+HELD_OUT_SEED = 300_000  # the study's and multitask's evaluation episodes, never used for a decision
+
+# Departures from the shipped head defaults (HEAD_DEFAULTS) that benchmarks pin by name.
+# Algorithm 1's deterministic execution: the mean z, the argmax skill and the mean action.
+DETERMINISTIC = {"sample_latent": False, "sample_action": False, "skill_persistence": 0.0}
+# LatentFB's loss of the earlier FetchPush benchmark (the skills and writing results were made with it): the
+# ELBO weights recon 0.1, KL(z) 0.1 (HEAD_DEFAULTS' since) and 2 z-samples per datapoint.
+EARLIER_LATENTFB = {"n_latent_samples": 2, "recon_weight": 0.1, "kl_z_weight": 0.1}
 
 
 @dataclass(frozen=True)
@@ -47,31 +49,6 @@ class Benchmark:
             raise LatentFBError("preset", f"one of {sorted(self.presets)} for --benchmark={benchmark}", repr(name),
                                 f"pass --preset={self.default_preset}")  # fmt: skip
         return self.presets[name]
-
-
-def train_fixed(head: str, settings: dict[str, Any], repo_id: str, root: Path, episodes: list[int] | None, steps: int,
-                batch_size: int, seed: int, out: Path) -> Path:  # fmt: skip
-    """A worker job: train `head` with config `settings` on `episodes` of the dataset at `root` for a fixed
-    number of steps (`training.train_in_memory`, one torch thread); returns the pretrained_model folder.
-    `episodes` None: all of them."""
-    torch.set_num_threads(1)
-    datasets.disable_progress_bars()
-    dataset = LeRobotDataset(repo_id, root=root, episodes=episodes)
-    config = LatentFBConfig(head=head, **settings)
-    return train_in_memory(config, dataset, steps, batch_size, seed=seed, output_dir=out, progress=False)
-
-
-def run_all(fn: Callable, jobs: list[tuple], workers: int, launcher: str, desc: str) -> list[Any]:
-    """`fn(*job)` for every job, in job order: in `workers` processes or on Ray (`pipeline.run_jobs`), or in this
-    process when one local worker is asked for (a tiny preset: no process start-up)."""
-    if workers == 1 and launcher == "local":
-        return [fn(*job) for job in jobs]
-    return run_jobs(fn, jobs, workers, launcher, desc)
-
-
-def train_all(jobs: list[tuple], workers: int, launcher: str) -> list[Path]:
-    """`train_fixed(*job)` for every job (`run_all`)."""
-    return run_all(train_fixed, jobs, workers, launcher, "training")
 
 
 def save(result: dict[str, Any], output_dir: Path, name: str = RESULTS_JSON) -> dict[str, Any]:

@@ -1,10 +1,10 @@
 """`latentfb-bench --benchmark=skills`: FetchPush skill table (paper Table III direction) and latent stability,
 MDN(20) vs LatentFB(20).
 
-Collects scripted-expert demos (`pipeline.collect`), trains both heads for a fixed budget in two worker processes
-(`pipeline.run_jobs`, `training.train_in_memory`), then on held-out demos segments every episode with each
-policy's skill posterior q(δ|z,u) and reports skills used per episode, the paper's average skill duration and its
-stay fraction, the transition fraction, and the per-skill closed-loop stability of a fitted linear latent model.
+Collects scripted-expert demos and trains both heads for a fixed budget in two worker processes (`jobs.py`), then
+on held-out demos segments every episode with each policy's skill posterior q(δ|z,u) and reports skills used per
+episode, the paper's average skill duration and its stay fraction, the transition fraction, and the per-skill
+closed-loop stability of a fitted linear latent model.
 Writes RESULTS.md and results.json (default benchmarks/skills); the numbers come only from this run.
 """
 
@@ -14,21 +14,28 @@ from typing import Any
 
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from lerobot_latentfb.benchmarks.core import Benchmark, header, provenance, save, started, train_all
+from lerobot_latentfb.benchmarks.core import (
+    DETERMINISTIC,
+    EARLIER_LATENTFB,
+    Benchmark,
+    header,
+    provenance,
+    save,
+    started,
+)  # fmt: skip
+from lerobot_latentfb.benchmarks.jobs import TrainJob, collect_demos, train_all
+from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.latents import encode_episodes
 from lerobot_latentfb.evaluation.loading import load_policy
-from lerobot_latentfb.evaluation.pipeline import collect
-from lerobot_latentfb.evaluation.skill_report import skill_summary
-from lerobot_latentfb.evaluation.stability_report import stability_summary
+from lerobot_latentfb.reports.skill_report import skill_summary
+from lerobot_latentfb.reports.stability_report import stability_summary
 
 # Preset settings, pinned because they reproduce the committed benchmarks/skills results, which were made before
-# the shipped head defaults (HEAD_DEFAULTS) changed: the earlier ELBO weights and 2 z-samples for LatentFB, and
-# Algorithm 1's deterministic execution (mean z, argmax skill, mean action) for both heads. They are this
-# benchmark's settings, not a recommendation: the shipped defaults are the FetchPush study's.
-LATENTFB_TUNED = {"n_latent_samples": 2, "recon_weight": 0.1, "kl_z_weight": 0.1}
-DETERMINISTIC = {"sample_latent": False, "sample_action": False, "skill_persistence": 0.0}
-HEADS = {"MDN(20)": ("mdn", DETERMINISTIC), "LatentFB(20)": ("latentfb", {**LATENTFB_TUNED, **DETERMINISTIC})}
+# the shipped head defaults (HEAD_DEFAULTS) changed: the earlier LatentFB loss and Algorithm 1's deterministic
+# execution for both heads. They are this benchmark's settings, not a recommendation: the shipped defaults are the
+# FetchPush study's.
+HEADS = {"MDN(20)": ("mdn", DETERMINISTIC), "LatentFB(20)": ("latentfb", {**EARLIER_LATENTFB, **DETERMINISTIC})}
 MODEL = {"n_skills": 20, "optimizer_lr": 1e-3, "device": "cpu"}
 REPO_ID = "local/fetch_push"
 
@@ -52,19 +59,19 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
     preset, start = PRESETS[preset_name], started()
     n_demos = preset.demos + preset.held_out
     root = work_dir / f"fetch_push_{n_demos}"
-    n_total = collect(root, n_demos)
+    n_total = collect_demos(FetchPushEnvConfig(), root, n_demos, REPO_ID)
     n_train = n_total - preset.held_out
     if n_train < 1:
         raise LatentFBError("preset", f"more than {preset.held_out} successful demos", f"{n_total} of {n_demos}",
                             "collect more demos (a larger preset)")  # fmt: skip
-    jobs = [(head, {**MODEL, **over}, REPO_ID, root, list(range(n_train)), preset.steps, preset.batch_size, 0,
-             work_dir / preset_name / head) for head, over in HEADS.values()]  # fmt: skip
+    jobs = [TrainJob(head, {**MODEL, **over}, REPO_ID, root, work_dir / preset_name / head, 0, preset.batch_size,
+                     preset.steps, list(range(n_train))) for head, over in HEADS.values()]  # fmt: skip
     ckpts = dict(zip(HEADS, train_all(jobs, preset.workers, launcher), strict=True))
     held_out = LeRobotDataset(REPO_ID, root=root, episodes=list(range(n_train, n_total)))
     results = {name: skill_statistics(ckpt, held_out) for name, ckpt in ckpts.items()}
     meta = provenance(command, start, ("lerobot_latentfb",))
     result = {"benchmark": "skills", "preset": preset_name, "preset_config": asdict(preset), **meta,
-              "train_episodes": n_train, "held_out_episodes": n_total - n_train, "latentfb_overrides": LATENTFB_TUNED,
+              "train_episodes": n_train, "held_out_episodes": n_total - n_train, "latentfb_overrides": EARLIER_LATENTFB,
               "results": results}  # fmt: skip
     return save(result, output_dir)
 

@@ -1,7 +1,7 @@
 """`latentfb-bench --benchmark=soak`: every head at its shipped defaults, 10k steps, on FetchPush demos and on
 adversarial data; writes benchmarks/soak.json and benchmarks/soak.md.
 
-Adversarial data (`lerobot_latentfb.soak.adversarial`): constant dimensions, long runs of exactly repeated zero
+Adversarial data (`evaluation/soak.py`'s `adversarial`): constant dimensions, long runs of exactly repeated zero
 actions, 1% outlier frames at 100× the std. Reports, per head and dataset, every non-finite parameter or loss
 (a non-finite loss stops training with the policy's LatentFBError) and the largest |z|, σ and gain reached.
 """
@@ -15,12 +15,13 @@ import datasets
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from lerobot_latentfb.benchmarks.core import Benchmark, run_all, save, write_lines
+from lerobot_latentfb.benchmarks.core import Benchmark, save, write_lines
+from lerobot_latentfb.benchmarks.jobs import run_jobs
 from lerobot_latentfb.configuration_latentfb import HEADS, LatentFBConfig
 from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
 from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
+from lerobot_latentfb.evaluation.soak import adversarial, soak
 from lerobot_latentfb.provenance import header, provenance, started
-from lerobot_latentfb.soak import adversarial, soak
 
 RESULTS = "soak.json"
 REPO_ID = "local/fetch_push"
@@ -64,7 +65,7 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
         names = [f"{h}/{d}" for d in roots for h in HEADS]
         jobs = [(h, root, preset.steps, preset.batch_size, preset.every, Path(tmp) / f"{h}_{d}")
                 for d, root in roots.items() for h in HEADS]  # fmt: skip
-        results = dict(zip(names, run_all(job, jobs, preset.workers, launcher, "soak"), strict=True))
+        results = dict(zip(names, run_jobs(job, jobs, preset.workers, launcher, "soak"), strict=True))
     result = {"benchmark": "soak", "preset": preset_name, "preset_config": asdict(preset),
               **provenance(command, start), "episodes": len(episodes), "steps": preset.steps,
               "results": results}  # fmt: skip

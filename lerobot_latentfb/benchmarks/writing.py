@@ -1,8 +1,8 @@
 """`latentfb-bench --benchmark=writing` (§IV-E, Fig. 4; §IV-F, Fig. 6): MDN vs LatentFB (MDN+FB+SW) on synthetic
 letters.
 
-synthetic letters (one-hot letter token) → train both heads for a fixed budget (`core.train_fixed`: same data,
-seed, steps; `pipeline.run_jobs`) → per letter, `evaluate_latent_frechet` on `--env.type=writing` with matched
+synthetic letters (one-hot letter token) → train both heads for a fixed budget (`jobs.train_all`: same data,
+seed, steps) → per letter, `evaluate_latent_frechet` on `--env.type=writing` with matched
 episode seeds under observation noise (pen position only) and plant noise → skills per letter from the posterior
 segmentation of the demos (`skill_stats.usage_by_task`) → RESULTS.md, results.json and results.png (default
 benchmarks/writing).
@@ -19,7 +19,17 @@ import numpy as np
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from lerobot_latentfb.benchmarks.core import Benchmark, header, provenance, save, started, train_all
+from lerobot_latentfb.benchmarks.core import (
+    DETERMINISTIC,
+    EARLIER_LATENTFB,
+    EVAL_SEED,
+    Benchmark,
+    header,
+    provenance,
+    save,
+    started,
+)  # fmt: skip
+from lerobot_latentfb.benchmarks.jobs import TrainJob, train_all
 from lerobot_latentfb.datasets import letters
 from lerobot_latentfb.envs.writing import WritingEnvConfig
 from lerobot_latentfb.evaluation.latent_frechet import evaluate_latent_frechet
@@ -31,19 +41,16 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 # Preset settings, pinned because they reproduce the committed benchmarks/writing results, which were made before
-# the shipped head defaults (HEAD_DEFAULTS) changed: the earlier ELBO weights and 2 z-samples for LatentFB (the
-# FetchPush benchmark's tuned loss weights of the time, unchanged here), and Algorithm 1's deterministic execution
-# (mean z, argmax skill, mean action) for both heads, so that at σ = 0 all episodes of a letter coincide.
-LATENTFB_TUNED = {"n_latent_samples": 2, "recon_weight": 0.1, "kl_z_weight": 0.1}
-DETERMINISTIC = {"sample_latent": False, "sample_action": False, "skill_persistence": 0.0}
-POLICIES = {"MDN": ("mdn", DETERMINISTIC), "LatentFB": ("latentfb", {**LATENTFB_TUNED, **DETERMINISTIC})}
+# the shipped head defaults (HEAD_DEFAULTS) changed: the earlier LatentFB loss (the FetchPush benchmark's tuned
+# loss weights of the time), and Algorithm 1's deterministic execution for both heads, so that at σ = 0 all
+# episodes of a letter coincide.
+POLICIES = {"MDN": ("mdn", DETERMINISTIC), "LatentFB": ("latentfb", {**EARLIER_LATENTFB, **DETERMINISTIC})}
 # n_obs_steps 4: the paper encodes the writing history with an LSTM (both heads share the encoder).
 MODEL = {
     "n_skills": 10, "latent_dim": 8, "hidden_dims": (128, 128), "n_obs_steps": 4, "optimizer_lr": 1e-3, "device": "cpu"
 }  # fmt: skip
 OBS_SCALES = (0.0, 0.05, 0.1)  # × pen-position std of the training data (≈ 0.5 x-heights)
 PLANT_SCALES = (0.0, 0.5, 1.0)  # × displacement std of the training data
-EVAL_SEED = 200_000
 REPO_ID = "local/letters"
 
 
@@ -72,7 +79,7 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
     shutil.rmtree(work, ignore_errors=True)
     data = work / "data"
     letters.write_letters_dataset(data, REPO_ID, preset.letters, preset.n_per_letter, seed=0, progress=False)
-    jobs = [(head, {**MODEL, **extra}, REPO_ID, data, None, preset.steps, preset.batch_size, 0, work / name)
+    jobs = [TrainJob(head, {**MODEL, **extra}, REPO_ID, data, work / name, 0, preset.batch_size, preset.steps)
             for name, (head, extra) in POLICIES.items()]  # fmt: skip
     paths = dict(zip(POLICIES, train_all(jobs, preset.workers, launcher), strict=True))
     results = {
@@ -98,7 +105,7 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
     skills = {name: skills_per_letter(path, dataset) for name, path in paths.items()}
     meta = provenance(command, start, ("lerobot_latentfb",))
     result = {"benchmark": "writing", "preset": preset_name, "preset_config": asdict(preset), **meta,
-              "latentfb_overrides": LATENTFB_TUNED, "model": MODEL, "results": results, "skills": skills}  # fmt: skip
+              "latentfb_overrides": EARLIER_LATENTFB, "model": MODEL, "results": results, "skills": skills}  # fmt: skip
     return save(result, output_dir)
 
 

@@ -16,8 +16,7 @@ from tqdm import tqdm
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.loading import LoadedPolicy
-from lerobot_latentfb.history import history_indices
-from lerobot_latentfb.training import frame_columns, frame_order
+from lerobot_latentfb.frames import frame_columns, frame_order, history_indices
 
 SOURCES = ("posterior", "prior")
 

@@ -57,6 +57,7 @@ from lerobot_latentfb.evaluation.stats import robustness_auc, wilson_interval
 from lerobot_latentfb.provenance import machine_info
 
 EXPERT_NAME = "expert"  # the row of the scripted expert (`include_expert`)
+PAPER_SCALES = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)  # the paper's FetchPush σ sweep (AUC over 0–0.3)
 ARM_SEEDING = "per (row, σ) arm: set_seed(seed), make_env, make_policy, processors, rollouts (eval_main's order)"
 
 

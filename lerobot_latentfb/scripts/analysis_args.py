@@ -1,7 +1,9 @@
-"""Flags and episode loading shared by the analysis commands (`latentfb-skills`, `latentfb-stability`)."""
+"""Flags and episode loading shared by the evaluation commands: the rollout flags of `latentfb-robustness` and
+`latentfb-frechet`, the policy, dataset and episode flags of `latentfb-skills` and `latentfb-stability`."""
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from lerobot.envs.configs import EnvConfig
 
@@ -18,6 +20,26 @@ from lerobot_latentfb.evaluation.loading import load_policy
 from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
 
 ROLLOUT = "rollout"
+
+
+@dataclass(kw_only=True)
+class RolloutFlags:
+    """The flags every rollout-evaluation command shares (latentfb-robustness, latentfb-frechet)."""
+
+    policy_paths: list[str] = field(default_factory=list)  # pretrained_model folders or train output dirs
+    policy_names: list[str] | None = None  # report labels, one per path (default: run folder names)
+    noise_keys: list[str] | None = None  # keys to perturb (default: state/env-state inputs but the env's tokens)
+    n_episodes: int = 50  # per scale (and per task), the same seeds at every scale
+    seed: int = 1000  # episode seeds are seed, seed + 1, ... (as lerobot-eval's --seed)
+    batch_size: int = 10  # episodes run side by side in one vector env
+    use_async_envs: bool = False  # subprocess envs; on 2 cores the policy dominates, so sync is faster
+    device: str | None = None  # override the checkpoint's device, e.g. cpu
+    output_dir: Path = Path("outputs/robustness")
+
+    def rollout_kwargs(self) -> dict[str, Any]:
+        """These flags as the evaluators' keyword arguments (all but the paths and the output folder)."""
+        return {k: getattr(self, k) for k in ("policy_names", "noise_keys", "n_episodes", "seed", "batch_size",
+                                              "use_async_envs", "device")}  # fmt: skip
 
 
 @dataclass

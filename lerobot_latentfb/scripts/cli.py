@@ -4,6 +4,7 @@ import logging
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import datasets
 import draccus
@@ -52,3 +53,11 @@ def lerobot_main(run: Callable[[], object]) -> None:
     logging.basicConfig(level=logging.INFO)
     register_third_party_plugins()
     guarded(run)
+
+
+def report(result: dict[str, Any], write: Callable[[dict[str, Any], Path], dict[str, Path]], output_dir: Path) -> dict:
+    """Write a command's report files, log them, print the markdown; returns `result`."""
+    paths = write(result, output_dir)
+    logging.info("Wrote %s", ", ".join(str(p) for p in paths.values()))
+    print(paths["md"].read_text())
+    return result

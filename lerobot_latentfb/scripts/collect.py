@@ -48,7 +48,7 @@ class CollectConfig:
     # Also write the episodes where the expert failed (by default they are dropped).
     keep_failed: bool = False
     # DART: std of Gaussian noise added to the EXECUTED action (env action units); the clean expert action
-    # is recorded. 0 = noiseless demos. FetchPush: 0.3 keeps ~83% of the episodes.
+    # is recorded. 0 = noiseless demos. FetchPush: 0.3 keeps ~83 percent of the episodes.
     execution_noise: float = 0.0
     # Camera envs (--env.type=metaworld): resize every frame to image_size² the way LeRobot's
     # ImageCropResizeProcessorStep resizes eval frames. Default: store frames as rendered (480² for MetaWorld:

@@ -18,11 +18,10 @@ from lerobot.configs import parser
 from lerobot.envs.configs import EnvConfig
 
 import lerobot_latentfb  # noqa: F401  (registers the latentfb policy and the env types)
-from lerobot_latentfb.evaluation.frechet_report import write_frechet_report
 from lerobot_latentfb.evaluation.latent_frechet import evaluate_latent_frechet
-from lerobot_latentfb.scripts.analysis_args import DatasetArgs
-from lerobot_latentfb.scripts.cli import lerobot_main
-from lerobot_latentfb.scripts.robustness import RolloutFlags, report
+from lerobot_latentfb.reports.frechet_report import write_frechet_report
+from lerobot_latentfb.scripts.analysis_args import DatasetArgs, RolloutFlags
+from lerobot_latentfb.scripts.cli import lerobot_main, report
 
 
 @dataclass(kw_only=True)

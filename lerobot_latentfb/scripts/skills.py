@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import lerobot_latentfb  # noqa: F401  (registers the env types)
-from lerobot_latentfb.evaluation.skill_report import trajectory_views, write_skill_report
+from lerobot_latentfb.reports.skill_report import trajectory_views, write_skill_report
 from lerobot_latentfb.scripts.analysis_args import EpisodeArgs, load_episodes
 from lerobot_latentfb.scripts.cli import report_main
 

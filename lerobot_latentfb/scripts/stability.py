@@ -14,7 +14,7 @@ from pathlib import Path
 
 import lerobot_latentfb  # noqa: F401  (registers the env types)
 from lerobot_latentfb.errors import LatentFBError
-from lerobot_latentfb.evaluation.stability_report import write_stability_report
+from lerobot_latentfb.reports.stability_report import write_stability_report
 from lerobot_latentfb.scripts.analysis_args import EpisodeArgs, load_episodes
 from lerobot_latentfb.scripts.cli import report_main
 

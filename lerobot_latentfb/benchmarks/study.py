@@ -11,13 +11,12 @@ One command (`latentfb-bench --preset=study`) runs, resumably (finished models a
 Noise has one definition for every arm: σ × the clean dataset's per-dimension std.
 """
 
-import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from lerobot_latentfb.evaluation.paired import auc_of_curves
-from lerobot_latentfb.evaluation.pipeline import (
+from lerobot_latentfb.benchmarks.core import HELD_OUT_SEED, TUNING_SEED, save
+from lerobot_latentfb.benchmarks.fetchpush_arms import (
     HEAD_BASE,
     Arm,
     Model,
@@ -27,14 +26,14 @@ from lerobot_latentfb.evaluation.pipeline import (
     collect_both,
     evaluate_all,
     open_cache,
-    train_all,
+    train_models,
     training_summary,
 )  # fmt: skip
+from lerobot_latentfb.evaluation.paired import auc_of_curves
 from lerobot_latentfb.provenance import provenance, started
 from lerobot_latentfb.training import Plateau
 
-TUNING_SEED = 100_000  # tuning episodes: decisions are made here
-STUDY_EVAL_SEED = 300_000  # evaluation episodes: reported, never used for a decision
+STUDY_EVAL_SEED = HELD_OUT_SEED  # evaluation episodes: reported, never used for a decision (tuning: TUNING_SEED)
 
 
 @dataclass
@@ -169,7 +168,7 @@ def run_study(
     reference = data["clean"][0]  # one noise definition for every arm: the clean demos' std
     candidates = {h: [Arm(Model(h, "dart", canonical(h, s))) for s in configs] for h, configs in preset.tuning.items()}
     tune_arms = [a for arms in candidates.values() for a in arms]
-    train_all([a.model for a in tune_arms], p, data, work, w, "tuning: training", launcher)
+    train_models([a.model for a in tune_arms], p, data, work, w, "tuning: training", launcher)
     tuned_raw = evaluate_all(tune_arms, scales, work, TUNING_SEED, preset.tune_episodes, reference, False, (0,), w,
                              "tuning: robustness", launcher)  # fmt: skip
     tuned = {label: outcomes(r) for label, r in tuned_raw.items()}
@@ -192,7 +191,7 @@ def run_study(
     for i, seed in enumerate(preset.seeds):
         seed_arms = [a for a in arms if (i == 0 or not a.first_seed_only) and (i < n_clean or a.model.data != "clean")]
         batch = [a.model.with_seed(seed) for a in {a.model.label: a for a in seed_arms}.values()]
-        train_all(batch, p, data, work, w, f"main: training seed {seed}", launcher)
+        train_models(batch, p, data, work, w, f"main: training seed {seed}", launcher)
         models += batch
         evaluated = evaluate_all(seed_arms, scales, work, STUDY_EVAL_SEED, preset.eval_episodes, reference,
                                  seed == preset.seeds[0], (seed,), w, f"main: robustness seed {seed}",
@@ -209,6 +208,4 @@ def run_study(
         "training": {m.name: training_summary(work / "train" / m.name) for m in
                      [*[a.model for a in tune_arms], *models]},
     }  # fmt: skip
-    output_dir.mkdir(parents=True, exist_ok=True)
-    (output_dir / "study.json").write_text(json.dumps(result, indent=1))
-    return result
+    return save(result, output_dir, "study.json")

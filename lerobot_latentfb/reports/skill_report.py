@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 
 from lerobot_latentfb.errors import LatentFBError
-from lerobot_latentfb.evaluation import skill_plots
 from lerobot_latentfb.evaluation import skill_stats as ss
 from lerobot_latentfb.evaluation.latents import EpisodeLatents
+from lerobot_latentfb.reports import skill_plots
 
 EPISODE_STATS = {
     "skills_used": ss.skills_used,

@@ -1,35 +1,24 @@
-"""The FetchPush benchmarks' one collect → train → evaluate pipeline, shared by every preset (demo, quick, full,
-study).
+"""The FetchPush benchmarks' models, arms and cache, shared by every preset (demo, quick, full, study).
 
 Everything lives in one cache root per *protocol* (demo count, DART noise, held-out split, batch, plateau
-criterion): datasets, trained models, execution variants and evaluations, each written atomically and reused on
-rerun. A killed run resumes without redoing finished work, a half-written file never counts, and presets with the
-same protocol (quick and study) share their models instead of training them twice.
+criterion): datasets, trained models, execution variants and evaluations, each written by a `jobs` job and reused
+on rerun. Presets with the same protocol (quick and study) share their models instead of training them twice.
 """
 
 import json
-import multiprocessing as mp
 import os
-import shutil
-from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-import datasets
-import torch
-from lerobot.datasets.lerobot_dataset import LeRobotDataset
-from tqdm import tqdm
-
-from lerobot_latentfb.configuration_latentfb import EXECUTION_KEYS, HEAD_DEFAULTS, LatentFBConfig
-from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
+from lerobot_latentfb.benchmarks.jobs import TrainJob, collect_demos, robustness, run_jobs, train_all
+from lerobot_latentfb.configuration_latentfb import EXECUTION_KEYS, HEAD_DEFAULTS
 from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
 from lerobot_latentfb.errors import LatentFBError
-from lerobot_latentfb.evaluation.robustness import evaluate_robustness
-from lerobot_latentfb.training import Plateau, train_in_memory
+from lerobot_latentfb.training import Plateau
 
 Settings = tuple[tuple[str, Any], ...]  # LatentFBConfig overrides, hashable
+REPO_ID = "local/fetch_push"
 
 # The point every model label is relative to: the settings of the study's starting point (the pre-study
 # defaults, lr of the earlier quick preset). Pinned here, so a label names the same model whatever the shipped
@@ -98,9 +87,9 @@ def shipped(head: str, data: str = "dart", fraction: float = 1.0, **settings: An
     return Arm(Model(head, data, canonical(head, train), fraction), canonical(head, execution))
 
 
-def config_for(model: Model) -> LatentFBConfig:
-    settings = {**BASE, **HEAD_BASE.get(model.head, {}), **dict(model.settings)}
-    return LatentFBConfig(head=model.head, device="cpu", push_to_hub=False, **settings)
+def settings_for(model: Model) -> dict[str, Any]:
+    """The LatentFBConfig fields of `model`: its label's origin (BASE, HEAD_BASE) plus its overrides."""
+    return {"device": "cpu", "push_to_hub": False, **BASE, **HEAD_BASE.get(model.head, {}), **dict(model.settings)}
 
 
 @dataclass(frozen=True)
@@ -131,48 +120,23 @@ def open_cache(work_dir: Path, protocol: Protocol) -> Path:
     return root
 
 
-def collect(root: Path, n_demos: int, execution_noise: float = 0.0) -> int:
-    """Expert demos (seeds 0 … n_demos − 1; DART when `execution_noise` > 0) into `root`, kept if it exists;
-    returns the number of (successful) episodes. Written atomically: a half-written dataset never counts."""
-    if not (root / "meta" / "info.json").is_file():
-        datasets.disable_progress_bars()  # HF datasets prints one "Map" bar per saved episode
-        env_cfg = FetchPushEnvConfig()
-        episodes = collect_episodes(env_cfg, n_demos, seed=0, execution_noise=execution_noise)
-        tmp = root.with_name(root.name + ".tmp")
-        shutil.rmtree(tmp, ignore_errors=True)
-        write_dataset([e for e in episodes if e.success], env_cfg, "local/fetch_push", tmp)
-        tmp.rename(root)
-    return json.loads((root / "meta" / "info.json").read_text())["total_episodes"]
-
-
 def collect_both(root: Path, protocol: Protocol) -> dict[str, tuple[Path, int]]:
     """The clean and the DART dataset of a protocol: name → (root, number of episodes kept)."""
     data = root / "data"
     return {
-        name: (path, collect(path, protocol.n_demos, noise))
+        name: (path, collect_demos(FetchPushEnvConfig(), path, protocol.n_demos, REPO_ID, 0, noise))
         for name, path, noise in (("clean", data / "clean", 0.0),
                                   ("dart", data / f"dart{protocol.dart_noise}", protocol.dart_noise))
     }  # fmt: skip
 
 
-def train_model(model: Model, protocol: Protocol, data_root: Path, n_episodes: int, out: Path) -> Path:
-    """Train one model to its held-out plateau in a worker (skipped when its checkpoint exists)."""
-    ckpt = out / "pretrained_model"
-    if (ckpt / "model.safetensors").is_file():
-        return ckpt
-    torch.set_num_threads(1)
-    datasets.disable_progress_bars()
+def train_job(model: Model, protocol: Protocol, data_root: Path, n_episodes: int, out: Path) -> TrainJob:
+    """One model to its held-out plateau: the first `fraction` of the episodes before the held-out last ones."""
     n_val = max(1, round(protocol.val_fraction * n_episodes))
     n_train = max(1, round(model.fraction * (n_episodes - n_val)))
-    train_set = LeRobotDataset("local/fetch_push", root=data_root, episodes=list(range(n_train)))
-    val_set = LeRobotDataset("local/fetch_push", root=data_root, episodes=list(range(n_episodes - n_val, n_episodes)))
-    tmp = out.with_name(out.name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    train_in_memory(config_for(model), train_set, 0, protocol.batch_size, model.seed, tmp, False, val_set,
-                    protocol.plateau)  # fmt: skip
-    shutil.rmtree(out, ignore_errors=True)
-    tmp.rename(out)  # atomic: only finished models count
-    return ckpt
+    return TrainJob(model.head, settings_for(model), REPO_ID, data_root, out, model.seed, protocol.batch_size,
+                    episodes=list(range(n_train)), plateau=protocol.plateau,
+                    val_episodes=list(range(n_episodes - n_val, n_episodes)))  # fmt: skip
 
 
 def variant(ckpt: Path, execution: Settings, out: Path) -> Path:
@@ -189,58 +153,11 @@ def variant(ckpt: Path, execution: Settings, out: Path) -> Path:
     return out
 
 
-def evaluate_arm(paths: list[Path], names: list[str], scales: tuple[float, ...], seed: int, n_episodes: int,
-                 reference: Path, expert: bool, out: Path) -> dict[str, Any]:  # fmt: skip
-    """Robustness of one arm's models (or the expert) on one episode-seed set, cached in `out`."""
-    if out.is_file():
-        return json.loads(out.read_text())
-    torch.set_num_threads(1)
-    result = evaluate_robustness(
-        paths, FetchPushEnvConfig(render_mode=None), list(scales), policy_names=names or None,
-        n_episodes=n_episodes, seed=seed, batch_size=10, device="cpu", progress=False,
-        reference_stats=reference, include_expert=expert,
-    )  # fmt: skip
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".tmp")
-    tmp.write_text(json.dumps(result))
-    tmp.rename(out)
-    return result
-
-
-LAUNCHERS = ("local", "ray")
-
-
-def run_jobs(fn: Callable, jobs: list[tuple], workers: int, launcher: str, desc: str) -> list[Any]:
-    """`fn(*job)` for every job, results in job order: a local process pool (default), or Ray tasks of one CPU
-    each (`ray.init()` starts a local cluster, or joins the one RAY_ADDRESS names) for grids past one machine."""
-    if launcher == "ray":
-        import ray  # the `scale` extra
-
-        if not ray.is_initialized():
-            ray.init(num_cpus=workers if "RAY_ADDRESS" not in os.environ else None, include_dashboard=False,
-                     log_to_driver=False, configure_logging=False)  # fmt: skip
-        task = ray.remote(num_cpus=1)(fn)
-        refs = [task.remote(*job) for job in jobs]
-        pending, bar = list(refs), tqdm(total=len(refs), desc=desc)
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            bar.update(len(done))
-        bar.close()
-        return ray.get(refs)
-    if launcher != "local":
-        raise LatentFBError("launcher", f"one of {LAUNCHERS}", repr(launcher), "pass --launcher=local")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-        futures = {pool.submit(fn, *job): i for i, job in enumerate(jobs)}
-        results: list[Any] = [None] * len(jobs)
-        for f in tqdm(as_completed(futures), total=len(futures), desc=desc):
-            results[futures[f]] = f.result()
-    return results
-
-
-def train_all(models: list[Model], protocol: Protocol, data: dict[str, tuple[Path, int]], root: Path,
-              workers: int, desc: str, launcher: str = "local") -> None:  # fmt: skip
-    jobs = [(m, protocol, *data[m.data], root / "train" / m.name) for m in models]
-    run_jobs(train_model, jobs, workers, launcher, desc)
+def train_models(models: list[Model], protocol: Protocol, data: dict[str, tuple[Path, int]], root: Path,
+                 workers: int, desc: str, launcher: str = "local") -> None:  # fmt: skip
+    """Train every model (kept ones are reused) into `root/train/<model name>`."""
+    jobs = [train_job(m, protocol, *data[m.data], root / "train" / m.name) for m in models]
+    train_all(jobs, workers, launcher, desc)
 
 
 def evaluate_all(arms: list[Arm], scales: tuple[float, ...], root: Path, seed: int, n_episodes: int,
@@ -258,10 +175,11 @@ def evaluate_all(arms: list[Arm], scales: tuple[float, ...], root: Path, seed: i
     if expert:
         jobs.append(("expert", 0, [], [], True))
     cache = root / "eval" / f"{seed}_{n_episodes}x{'-'.join(map(str, scales))}"
-    calls = [(paths, names, scales, seed, n_episodes, reference, exp, cache / f"{label}_s{s}.json")
+    env = FetchPushEnvConfig(render_mode=None)
+    calls = [(paths, names, env, scales, seed, n_episodes, reference, cache / f"{label}_s{s}.json", exp)
              for label, s, paths, names, exp in jobs]  # fmt: skip
     results: dict[str, dict[int, dict[str, Any]]] = {}
-    for (label, s, *_), result in zip(jobs, run_jobs(evaluate_arm, calls, workers, launcher, desc), strict=True):
+    for (label, s, *_), result in zip(jobs, run_jobs(robustness, calls, workers, launcher, desc), strict=True):
         results.setdefault(label, {})[s] = result
     return results
 

@@ -9,8 +9,8 @@ matplotlib.use("Agg")  # headless: no display on CI / servers
 import matplotlib.pyplot as plt  # noqa: E402
 
 from lerobot_latentfb.evaluation.latent_frechet import SWEEPS  # noqa: E402
-from lerobot_latentfb.evaluation.report import write_json_md_png  # noqa: E402
 from lerobot_latentfb.provenance import header  # noqa: E402
+from lerobot_latentfb.reports.robustness_report import write_json_md_png  # noqa: E402
 
 TITLES = {"observation": "observation noise", "plant": "plant noise"}
 OWN_SPACE_NOTE = (

@@ -1,0 +1,172 @@
+"""The jobs every benchmark runs, and where they run.
+
+- `collect_demos`: scripted-expert demos of an env into a LeRobotDataset, kept once written;
+- `train`: one model (`TrainJob`) trained in memory, to a fixed budget or to its held-out plateau;
+- `robustness`: one cached robustness sweep (`evaluate_robustness`);
+- `run_jobs`: a list of jobs in this process, a local process pool or on Ray.
+
+Each job writes its output atomically (a `.tmp` name renamed when it is complete) and a rerun reuses what a
+finished job left, so a killed benchmark resumes without redoing work and a half-written file never counts.
+"""
+
+import json
+import multiprocessing as mp
+import os
+import shutil
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import datasets
+import torch
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.envs.configs import EnvConfig
+from tqdm import tqdm
+
+from lerobot_latentfb.configuration_latentfb import LatentFBConfig
+from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
+from lerobot_latentfb.errors import LatentFBError
+from lerobot_latentfb.evaluation.robustness import evaluate_robustness
+from lerobot_latentfb.training import Plateau, train_in_memory
+
+LAUNCHERS = ("local", "ray")
+JOB_FILE = "job.json"  # what a finished model was trained from: a rerun reuses it only for the same job
+
+
+def run_jobs(fn: Callable, jobs: list[tuple], workers: int, launcher: str, desc: str) -> list[Any]:
+    """`fn(*job)` for every job, results in job order: in this process when one local worker is asked for (a
+    tiny preset: no process start-up), else a local process pool, or Ray tasks of one CPU each (`ray.init()`
+    starts a local cluster, or joins the one RAY_ADDRESS names) for grids past one machine."""
+    if launcher not in LAUNCHERS:
+        raise LatentFBError("launcher", f"one of {LAUNCHERS}", repr(launcher), "pass --launcher=local")
+    if launcher == "local" and workers == 1:
+        return [fn(*job) for job in jobs]
+    if launcher == "ray":
+        import ray  # the `scale` extra
+
+        if not ray.is_initialized():
+            ray.init(num_cpus=workers if "RAY_ADDRESS" not in os.environ else None, include_dashboard=False,
+                     log_to_driver=False, configure_logging=False)  # fmt: skip
+        task = ray.remote(num_cpus=1)(fn)
+        refs = [task.remote(*job) for job in jobs]
+        pending, bar = list(refs), tqdm(total=len(refs), desc=desc)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            bar.update(len(done))
+        bar.close()
+        return ray.get(refs)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+        futures = {pool.submit(fn, *job): i for i, job in enumerate(jobs)}
+        results: list[Any] = [None] * len(jobs)
+        for f in tqdm(as_completed(futures), total=len(futures), desc=desc):
+            results[futures[f]] = f.result()
+    return results
+
+
+def collect_demos(env: EnvConfig, root: Path, n_episodes: int, repo_id: str, seed: int = 0,
+                  execution_noise: float = 0.0) -> int:  # fmt: skip
+    """The expert's successful episodes of `n_episodes` per task (seeds `seed` …; DART when `execution_noise` > 0)
+    as a dataset at `root`, kept if it exists (collection is deterministic); returns its number of episodes."""
+    if not (root / "meta" / "info.json").is_file():
+        datasets.disable_progress_bars()  # HF datasets prints one "Map" bar per saved episode
+        episodes = [e for e in collect_episodes(env, n_episodes, seed, False, execution_noise) if e.success]
+        if not episodes:
+            raise LatentFBError("episodes", "at least one successful expert episode", f"0 of {n_episodes}",
+                                "collect more episodes (a larger preset)")  # fmt: skip
+        tmp = root.with_name(root.name + ".tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
+        write_dataset(episodes, env, repo_id, tmp)
+        tmp.rename(root)
+    return json.loads((root / "meta" / "info.json").read_text())["total_episodes"]
+
+
+@dataclass(frozen=True)
+class TrainJob:
+    """One model to train: picklable, so it runs in a worker process or a Ray task."""
+
+    head: str
+    settings: dict[str, Any]  # LatentFBConfig fields on top of the head's shipped defaults (HEAD_DEFAULTS)
+    repo_id: str
+    root: Path  # the training dataset
+    out: Path  # the run folder: out/pretrained_model and out/training_log.json
+    seed: int
+    batch_size: int
+    steps: int = 0  # a fixed budget (ignored with a plateau)
+    episodes: list[int] | None = None  # which episodes of `root` train; None: all
+    plateau: Plateau | None = None  # train until the held-out demos stop improving instead
+    val_root: Path | None = None  # the held-out demos of the plateau (None: `root`)
+    val_episodes: list[int] | None = None  # which episodes of the held-out dataset; None: all
+    progress: bool = False  # a tqdm bar over the steps (the demo's live model)
+
+    @property
+    def checkpoint(self) -> Path:
+        return self.out / "pretrained_model"
+
+    def describe(self) -> dict[str, Any]:
+        """Everything that decides the model (not where it goes), as JSON gives it back."""
+        fields = {k: v for k, v in asdict(self).items() if k not in ("out", "progress")}
+        return json.loads(json.dumps(fields, default=str))
+
+
+def reusable(job: TrainJob) -> bool:
+    """A finished model counts for `job`: trained from the same job, or from one that differs only in the plateau's
+    step cap while it stopped at its plateau below this cap (training is deterministic, so it is the same model)."""
+    saved = job.out / JOB_FILE
+    if not (job.checkpoint / "model.safetensors").is_file() or not saved.is_file():
+        return False
+    was, now = json.loads(saved.read_text()), job.describe()
+    if was == now:
+        return True
+    if job.plateau is None or was.get("plateau") is None:
+        return False
+    same_but_cap = {**was, "plateau": {**was["plateau"], "max_steps": job.plateau.max_steps}} == now
+    stopped = json.loads((job.out / "training_log.json").read_text())["settings"]["plateau_step"]
+    return same_but_cap and stopped is not None and stopped <= job.plateau.max_steps
+
+
+def train(job: TrainJob) -> Path:
+    """Train one model (`training.train_in_memory`, one torch thread) unless `reusable`; returns its
+    pretrained_model folder."""
+    if reusable(job):
+        return job.checkpoint
+    torch.set_num_threads(1)
+    datasets.disable_progress_bars()
+    train_set = LeRobotDataset(job.repo_id, root=job.root, episodes=job.episodes)
+    val_set = None
+    if job.plateau is not None:
+        val_set = LeRobotDataset(job.repo_id, root=job.val_root or job.root, episodes=job.val_episodes)
+    tmp = job.out.with_name(job.out.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    config = LatentFBConfig(head=job.head, **job.settings)
+    train_in_memory(config, train_set, job.steps, job.batch_size, job.seed, tmp, job.progress, val_set, job.plateau)
+    (tmp / JOB_FILE).write_text(json.dumps(job.describe(), indent=1))
+    shutil.rmtree(job.out, ignore_errors=True)
+    tmp.rename(job.out)
+    return job.checkpoint
+
+
+def train_all(jobs: list[TrainJob], workers: int, launcher: str, desc: str = "training") -> list[Path]:
+    """`train` every job (`run_jobs`); their checkpoints in job order."""
+    return run_jobs(train, [(job,) for job in jobs], workers, launcher, desc)
+
+
+def robustness(paths: list[Path], names: list[str], env: EnvConfig, scales: tuple[float, ...], seed: int,
+               n_episodes: int, reference: Path, out: Path, include_expert: bool = False,
+               noise_keys: tuple[str, ...] | None = None) -> dict[str, Any]:  # fmt: skip
+    """One robustness sweep of `paths` (named `names`; none with `include_expert` alone: the scripted expert) on
+    episode seeds `seed` …, the noise std being σ × `reference`'s, cached in `out`."""
+    if out.is_file():
+        return json.loads(out.read_text())
+    torch.set_num_threads(1)
+    result = evaluate_robustness(
+        paths, env, list(scales), policy_names=names or None, n_episodes=n_episodes, seed=seed, batch_size=10,
+        device="cpu", progress=False, reference_stats=reference, include_expert=include_expert,
+        noise_keys=list(noise_keys) if noise_keys else None,
+    )  # fmt: skip
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".tmp")
+    tmp.write_text(json.dumps(result))
+    tmp.rename(out)
+    return result

@@ -1,0 +1,41 @@
+"""A LeRobotDataset's frames as flat tables, for training in memory and for encoding episodes: the (episode,
+frame) order, the columns in that order, and the observation histories of the `n_obs_steps` > 1 (LSTM) backbone."""
+
+import numpy as np
+import torch
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+from lerobot_latentfb.errors import LatentFBError
+
+
+def history_indices(episode_index: np.ndarray, n_steps: int) -> np.ndarray:
+    """(N, n_steps) row indices of each frame's last n_steps frames, oldest first, for rows sorted by
+    (episode, frame); before an episode's start the first frame repeats (as LeRobot pads histories)."""
+    rows = np.arange(len(episode_index))
+    first = np.searchsorted(episode_index, episode_index, side="left")  # the row where each episode starts
+    window = rows[:, None] - np.arange(n_steps - 1, -1, -1)[None, :]
+    return np.maximum(window, first[:, None])
+
+
+def frame_order(dataset: LeRobotDataset) -> tuple[np.ndarray, np.ndarray]:
+    """(order, episode index per row): the permutation that sorts the frames by (episode, frame)."""
+    episode_index = np.asarray(dataset.hf_dataset["episode_index"])
+    return np.lexsort((np.asarray(dataset.hf_dataset["frame_index"]), episode_index)), episode_index
+
+
+def frame_columns(dataset: LeRobotDataset, keys: list[str]) -> dict[str, torch.Tensor]:
+    """The `keys` columns of every frame in (episode, frame) order, float: images decoded to (C, H, W) in [0, 1] as
+    policies get them. Video features are refused (they are decoded per batch by lerobot-train, not held here)."""
+    columns = dataset.hf_dataset.with_format("torch")
+    order = frame_order(dataset)[0]
+    videos = [k for k in keys if dataset.meta.features[k]["dtype"] == "video"]
+    if videos:
+        raise LatentFBError(videos[0], "state or image features (frames held in memory)", "a video feature",
+                            "train on this dataset with lerobot-train, which decodes videos per batch")  # fmt: skip
+    images = {k for k in keys if dataset.meta.features[k]["dtype"] == "image"}
+
+    def column(key: str) -> torch.Tensor:  # the torch format decodes images to uint8 (C, H, W); policies get [0, 1]
+        values = torch.stack(list(columns[key]))[order]
+        return values.float() / 255 if key in images else values.float()
+
+    return {k: column(k) for k in keys}

@@ -1,0 +1,1 @@
+"""Report writers and plots: markdown + JSON + PNG from results the evaluators and benchmarks computed."""

@@ -1,0 +1,183 @@
+"""The multi-task benchmark's report (`benchmarks/multitask.py`): RESULTS.md and skill_usage.png from
+results.json alone, so `latentfb-bench --benchmark=multitask --report_only=true` re-renders it."""
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lerobot_latentfb.evaluation.paired import NO_DIFFERENCE
+from lerobot_latentfb.evaluation.stats import robustness_auc, wilson_interval
+from lerobot_latentfb.provenance import header
+
+
+def pct(x: float) -> str:
+    return f"{100 * x:.1f}"
+
+
+def write_report(result: dict[str, Any], output_dir: Path) -> Path:
+    """RESULTS.md and skill_usage.png from results.json alone."""
+    settings, tasks = result["settings"], result["tasks"]
+    scales = list(settings["scales"])  # a tuple in a fresh run, a list from results.json: one way in the report
+    arms = {label: np.array(s, dtype=bool) for label, s in result["success"].items()}  # (seeds, tasks, σ, ep)
+    n_ep = next(iter(arms.values())).shape[-1]
+    camera, noise_keys = settings.get("image_size", 0), settings.get("noise_keys")  # absent: the state variant
+    title = (f"{camera}² camera + 4-d agent_pos + task string (the smaller image variant)" if camera
+             else "state + task string")  # fmt: skip
+    noise = (
+        "Gaussian on " + ", ".join(noise_keys) + ", σ × the training frames' per-channel std, clamped to [0, 1]"
+        if noise_keys
+        else "Gaussian on the whole 39-d state, σ × the clean training demos' per-dimension std"
+    )
+    lines = [f"# Multi-task MetaWorld ({settings['tasks']}): one policy per head, {title}", "", *header(result), "",
+             f"- tasks: {len(tasks)} ({settings['tasks']}); demos: {result['demos']['train']} training, "
+             f"{result['demos']['held_out']} held-out (successful expert episodes); training seeds "
+             f"{', '.join(f'{label} {len(a)}' for label, a in arms.items())}; {n_ep} episodes per task, seed and σ "
+             f"(episode seeds {settings['eval_seed']}…, the same for every head)",
+             f"- noise: {noise}",
+             *training_lines(result["training"], settings["plateau"]["max_steps"]), *reuse_lines(result),
+             "", "## Table I: success at σ = 0, per task (pooled over seeds; Wilson 95% CI)", "",
+             "| task | " + " | ".join(arms) + " |", "|---|" + "---:|" * len(arms)]  # fmt: skip
+    for k, task in enumerate(tasks):
+        cells = []
+        for a in arms.values():
+            wins, n = int(a[:, k, 0].sum()), a[:, k, 0].size
+            low, high = wilson_interval(wins, n)
+            cells.append(f"{pct(wins / n)} [{pct(low)}, {pct(high)}]")
+        lines.append(f"| {task} | " + " | ".join(cells) + " |")
+    means = {label: a[:, :, 0].mean() for label, a in arms.items()}
+    lines.append("| **average** | " + " | ".join(f"**{pct(m)}**" for m in means.values()) + " |")
+    aucs = {label: np.mean([[robustness_auc(scales, a[s, k].mean(-1)) for k in range(len(tasks))]
+                            for s in range(len(a))], axis=0) for label, a in arms.items()}  # fmt: skip
+    lines += [
+        "",
+        f"## Table II: robustness AUC over σ ∈ {scales} (percent; mean over seeds)",
+        "",
+        "| task | " + " | ".join(arms) + " | LatentFB − MDN [95% CI] |",
+        "|---|" + "---:|" * (len(arms) + 1),
+    ]
+    for k, task in enumerate(tasks):
+        d = result["per_task_comparison"][task]["LatentFB"]["auc"]
+        lines.append(f"| {task} | " + " | ".join(pct(aucs[label][k]) for label in arms) +
+                     f" | {pct(d['difference'])} [{pct(d['low'])}, {pct(d['high'])}] |")  # fmt: skip
+    comparison = result["comparison"]
+    lines.append("| **average** | " + " | ".join(f"**{pct(comparison['arms'][label]['auc']['mean'])}**"
+                                               for label in arms) + " | |")  # fmt: skip
+    lines += [
+        "",
+        "## Paired comparisons with MDN (all tasks pooled; same episode seeds)",
+        "",
+        "| arm | ΔAUC [95% CI] | verdict | Δ success at σ=0 [95% CI] | verdict |",
+        "|---|---:|---|---:|---|",
+    ]
+    for label, c in comparison["comparisons"].items():
+        auc, s0 = c["auc"], c["success"][0]
+        lines.append(f"| {label} | {pct(auc['difference'])} [{pct(auc['low'])}, {pct(auc['high'])}] | "
+                     f"{auc['verdict']} | {pct(s0['difference'])} [{pct(s0['low'])}, {pct(s0['high'])}] | "
+                     f"{s0['verdict']} |")  # fmt: skip
+    lines += ["", "## Table III: skills on the held-out demos (skill posterior q(δ|z,u))", "",
+              "Skill duration is the mean run length over the episode length (1/R, §IV-A.3); Table III's numbers fit "
+              "the stay fraction (1 − transition fraction), so both are given.", "",
+              "| model | skills used per episode | skill duration (1/R) | stay fraction | transition fraction | "
+              "skills used overall | skills shared by ≥ 2 tasks |", "|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+    for name, s in result["skills"].items():
+        e = s["per_episode_mean_std"]
+        lines.append(f"| {name} | {e['skills_used'][0]:.2f} ± {e['skills_used'][1]:.2f} | "
+                     f"{e['skill_duration'][0]:.3f} ± {e['skill_duration'][1]:.3f} | "
+                     f"{e['stay_fraction'][0]:.3f} ± {e['stay_fraction'][1]:.3f} | "
+                     f"{e['transition_fraction'][0]:.3f} ± {e['transition_fraction'][1]:.3f} | "
+                     f"{len(s['skills_used_overall'])} | {s['shared_skills']} |")  # fmt: skip
+    lines += ["", "## Targets (computed from the tables above)", *targets(means, comparison, result["skills"]), "",
+              "![skill usage per task](skill_usage.png)", ""]  # fmt: skip
+    plot_usage(result["skills"], output_dir / "skill_usage.png")
+    path = output_dir / "RESULTS.md"
+    path.write_text("\n".join(lines))
+    return path
+
+
+def training_lines(training: dict[str, Any], cap: int) -> list[str]:
+    """Where each model stopped: a model at the step cap was still improving on the held-out demos, and a
+    comparison among capped models favours the faster learner, so the report says which they are, in bold."""
+    capped = [name for name, t in training.items() if t["plateau_step"] is None]
+    steps = ", ".join(f"{name} {t['steps']} (kept {t['kept_step']})" for name, t in training.items())
+    line = f"- training steps (the held-out plateau, cap {cap}): {steps}"
+    if not capped:
+        return [line]
+    return [line, f"- **{len(capped)} of {len(training)} models stopped at the {cap}-step cap while still improving on "
+                  f"the held-out demos: {', '.join(capped)}.**"]  # fmt: skip
+
+
+def reuse_lines(result: dict[str, Any]) -> list[str]:
+    """Which models and evaluations came from an earlier run of the command (none: no line)."""
+    reused = result.get("reused") or {"trained": [], "evaluated": []}
+    pairs = (("models", reused["trained"]), ("evaluations", reused["evaluated"]))
+    parts = [f"{what}: {', '.join(names)}" for what, names in pairs if names]
+    if not parts:
+        return []
+    return [f"- read from an earlier run of this command (training is deterministic; the wall time above is this "
+            f"run's share): {'; '.join(parts)}"]  # fmt: skip
+
+
+def episode_difference(skills: dict[str, Any], stat: str, n_boot: int = 2000) -> tuple[float, float, float] | None:
+    """LatentFB − MDN of a per-episode skill statistic (each head's mean over its seeds, per held-out episode: the
+    same episodes for both), with a 95% bootstrap interval over the episodes; None without per-episode data."""
+    per_head = {}
+    for head in ("LatentFB", "MDN"):
+        runs = [s["per_episode"][stat] for n, s in skills.items() if n.startswith(head + "_") and "per_episode" in s]
+        if not runs:
+            return None
+        per_head[head] = np.mean(runs, axis=0)
+    d = per_head["LatentFB"] - per_head["MDN"]
+    rng = np.random.default_rng(0)
+    boot = d[rng.integers(0, len(d), (n_boot, len(d)))].mean(1)
+    return float(d.mean()), float(np.percentile(boot, 2.5)), float(np.percentile(boot, 97.5))
+
+
+def targets(means: dict[str, float], comparison: dict, skills: dict[str, Any]) -> list[str]:
+    """The issue's targets, each with its measured value, its paired 95% interval and met / NOT met (on the point
+    estimate; the interval says whether the run could tell)."""
+    auc, s0 = comparison["comparisons"]["LatentFB"]["auc"], comparison["comparisons"]["LatentFB"]["success"][0]
+    gap = means["LatentFB"] - means["MDN"]
+    verdict = {True: "met", False: "NOT met"}
+    lines = [
+        "",
+        "Met / NOT met is judged on the point estimate; the paired 95% interval says whether the run could tell the "
+        "difference from 0.",
+        "",
+        f"- LatentFB average success ≥ MDN + 10 points: {pct(gap)} points, paired [{pct(s0['low'])}, "
+        f"{pct(s0['high'])}] → {verdict[gap >= 0.10]}",
+        f"- LatentFB average success ≥ 90%: {pct(means['LatentFB'])}% → {verdict[means['LatentFB'] >= 0.90]}",
+        f"- AUC gain ≥ 8 points: {pct(auc['difference'])} [{pct(auc['low'])}, {pct(auc['high'])}] → "
+        f"{verdict[auc['difference'] >= 0.08]}",
+    ]
+    for stat, what in (("skills_used", "more skills used per episode"), ("transition_fraction", "more transitions")):
+        diff = episode_difference(skills, stat)
+        if diff is None:
+            continue
+        d, low, high = diff
+        told = "higher: the interval excludes 0" if low > 0 else "lower: the interval excludes 0" if high < 0 \
+            else NO_DIFFERENCE  # fmt: skip
+        lines.append(f"- Table III direction, {what} than MDN: LatentFB − MDN {d:+.3f} [{low:+.3f}, {high:+.3f}] over "
+                     f"the held-out episodes → {verdict[d > 0]} on the point estimate ({told})")  # fmt: skip
+    return lines
+
+
+def plot_usage(skills: dict[str, Any], path: Path) -> None:
+    """Skill usage per task (fraction of each task's held-out steps), one panel per model of seed 0."""
+    from matplotlib.figure import Figure
+
+    panels = {n: s for n, s in skills.items() if n.endswith("_s0")} or skills
+    n_tasks = len(next(iter(panels.values()))["tasks"])
+    fig = Figure(figsize=(8 * len(panels), 1.5 + 0.4 * n_tasks))
+    fig.subplots_adjust(wspace=0.6)  # room for the next panel's task names
+    for i, (name, s) in enumerate(panels.items()):
+        usage = np.array(s["usage"])
+        ax = fig.add_subplot(1, len(panels), i + 1)
+        image = ax.imshow(usage / usage.sum(1, keepdims=True), aspect="auto", cmap="viridis", vmin=0, vmax=1)
+        ax.set_yticks(range(len(s["tasks"])), [t[:40] for t in s["tasks"]], fontsize="small")
+        ax.set_xticks(range(usage.shape[1]))
+        ax.tick_params(axis="x", labelsize="x-small")
+        ax.set_xlabel("skill")
+        ax.set_title(f"{name}: {s['shared_skills']} skills shared by ≥ 2 tasks")
+        fig.colorbar(image, ax=ax, label="fraction of the task's steps")
+    fig.savefig(path, dpi=110, bbox_inches="tight")
