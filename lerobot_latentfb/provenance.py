@@ -38,6 +38,22 @@ def commit() -> str:
     return out.stdout.strip() or "unknown"
 
 
+def changes_since(result_commit: str | None, paths: tuple[str, ...] = ("lerobot_latentfb",)) -> str:
+    """One line on whether the code under `paths` changed after the commit a result was computed at."""
+    if not result_commit or result_commit == "unknown":
+        return "the commit these numbers were computed at is not recorded"
+    out = subprocess.run(["git", "rev-list", "--count", f"{result_commit}..HEAD", "--", *paths], capture_output=True,
+                         text=True)  # fmt: skip
+    if out.returncode != 0:
+        return f"commit {result_commit} is not in this repository's history: whether the code changed is unknown"
+    n = int(out.stdout.strip())
+    where = ", ".join(f"{p}/" for p in paths)
+    if n == 0:
+        return f"{where} unchanged since {result_commit}, where these numbers were computed"
+    return f"{where} changed in {n} commit{'s' * (n > 1)} since {result_commit}, where these numbers were computed " \
+           f"(not recomputed; `git log {result_commit}..{commit()} -- {' '.join(paths)}` lists them)"  # fmt: skip
+
+
 def command_line() -> str:
     """This process's command line, with the program's name instead of its path."""
     return shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]])
@@ -71,4 +87,6 @@ def header(result: dict[str, Any], source: str = "results.json", timing: str = "
                  f"Python {m['python']}, torch {m['torch']}, lerobot {m['lerobot']}")  # fmt: skip
     if "report_command" in result:
         lines.append(f"- this report was re-rendered from {source} by `{result['report_command']}`")
+    if "code_since" in result:
+        lines.append(f"- {result['code_since']}")
     return lines

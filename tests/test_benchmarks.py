@@ -1,6 +1,7 @@
 """latentfb-bench's registry: every benchmark through the one command, imported when asked for; bad names error."""
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -9,6 +10,7 @@ import pytest
 
 from lerobot_latentfb.benchmarks import BENCHMARKS, get_benchmark
 from lerobot_latentfb.errors import LatentFBError
+from lerobot_latentfb.provenance import changes_since
 from lerobot_latentfb.scripts.bench import BenchConfig, main, run
 
 
@@ -69,3 +71,13 @@ def test_tiny_preset_through_the_command_and_report_only(name, tmp_path, capsys)
         line for line in md.splitlines() if line.startswith("|")
     ]
     capsys.readouterr()
+
+
+def test_a_re_render_says_whether_the_code_changed_since_the_numbers():
+    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    first = subprocess.run(["git", "rev-list", "--max-parents=0", "HEAD"], capture_output=True, text=True)
+    assert changes_since(head, ("tests",)).startswith(f"tests/ unchanged since {head}")
+    older = changes_since(first.stdout.split()[0][:7], ("lerobot_latentfb",))
+    assert re.match(r"lerobot_latentfb/ changed in \d+ commits since \w+, where these numbers were computed", older)
+    assert "not in this repository's history" in changes_since("0000000")
+    assert "not recorded" in changes_since(None)

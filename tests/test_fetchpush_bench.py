@@ -1,5 +1,6 @@
 """The FetchPush benchmark pipeline: planning, aggregation, and a tiny real end-to-end run."""
 
+import dataclasses
 import json
 
 import pytest
@@ -70,25 +71,57 @@ def test_tiny_benchmark_writes_results_tables_and_plots(tmp_path):
     assert (out / "robustness.png").is_file() and (out / "ablation.png").is_file()
 
 
+TINY_DEMO = bench.Preset(
+    n_demos=6, skills_grid=(), fractions=(), seeds=(0,), noise_scales=(0.0, 0.3), n_eval_episodes=2,
+    experiments=("demo",), val_fraction=0.25, batch_size=32, export_checkpoints=True,
+    plateau=Plateau(eval_every=10, patience=1, min_steps=10, max_steps=20),
+)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def tiny_demo_models(tmp_path_factory):
+    """The demo_models pipeline at a tiny size: LatentFB(20) and MDN(20) trained, evaluated and exported."""
+    tmp = tmp_path_factory.mktemp("demo_models")
+    return tmp, bench.run_benchmark("tiny", tmp / "models", tmp / "work", "pytest", preset=TINY_DEMO)
+
+
 @pytest.mark.slow
-def test_ray_launcher_gives_the_local_pools_results(tmp_path):
+def test_ray_launcher_gives_the_local_pools_results(tiny_demo_models, tmp_path):
     """The same tiny grid through Ray tasks (a local Ray cluster) and through the local process pool."""
     import ray
 
-    tiny = bench.Preset(
-        n_demos=6, skills_grid=(), fractions=(), seeds=(0,), noise_scales=(0.0, 0.3), n_eval_episodes=2,
-        experiments=("demo",), val_fraction=0.25, batch_size=32,
-        plateau=Plateau(eval_every=10, patience=1, min_steps=10, max_steps=20),
-    )  # fmt: skip
-    local = bench.run_benchmark("tiny", tmp_path / "local", tmp_path / "work_local", "pytest", preset=tiny)
+    _, local = tiny_demo_models
     try:
-        remote = bench.run_benchmark("tiny", tmp_path / "ray", tmp_path / "work_ray", "pytest", tiny, "ray")
+        remote = bench.run_benchmark("tiny", tmp_path / "ray", tmp_path / "work_ray", "pytest", TINY_DEMO, "ray")
     finally:
         ray.shutdown()
     assert (tmp_path / "work_ray").is_dir() and local["runs"] and remote["runs"] == local["runs"]
     assert remote["expert"] == local["expert"]
     with pytest.raises(LatentFBError, match="launcher"):
-        bench.run_benchmark("tiny", tmp_path / "x", tmp_path / "work_local", "pytest", tiny, "slurm")
+        bench.run_benchmark("tiny", tmp_path / "x", tmp_path / "work_local", "pytest", TINY_DEMO, "slurm")
+
+
+@pytest.mark.slow
+def test_the_demo_evaluates_the_exported_models_as_their_benchmark_did(tiny_demo_models, tmp_path):
+    """`make demo`'s pipeline: the exported checkpoints give the outcomes their own run measured (the same episode
+    seeds, σ grid and noise reference), a live model is trained and reported apart, and capped models get no
+    verdict."""
+    made_dir, made = tiny_demo_models
+    models = made_dir / "models"
+    assert {p.name for p in (models / "checkpoints").iterdir()} == {*made["runs"], "noise_reference"}
+    live = dataclasses.replace(TINY_DEMO, n_demos=4, export_checkpoints=False)
+    demo = bench.run_demo("demo", tmp_path / "demo", tmp_path / "work", "pytest", preset=live, models=models)
+    for name, run in made["runs"].items():
+        assert demo["runs"][name]["episode_success"] == run["episode_success"], name
+        assert demo["runs"][name]["plateau_step"] == run["plateau_step"]
+    assert demo["expert"] == made["expert"] and demo["models_made_by"]["command"] == "pytest"
+    md = write_results(demo, tmp_path / "demo").read_text()
+    assert "## Trained live: latentfb_C20_f100_s0 on" in md and "compared with nothing" in md
+    capped = [name for name, run in made["runs"].items() if run["plateau_step"] is None]
+    assert capped and "none: a model stopped at the step cap" in md  # the tiny cap stops them
+    assert "better" not in md.split("## Trained live")[0].split("| LatentFB(20) |")[1].split("\n")[0]
+    with pytest.raises(LatentFBError, match="results.json.*--preset=demo_models"):
+        bench.run_demo("demo", tmp_path / "x", tmp_path / "work", "pytest", preset=live, models=tmp_path / "none")
 
 
 def test_a_cache_root_made_under_another_protocol_is_refused(tmp_path):

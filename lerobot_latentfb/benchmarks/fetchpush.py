@@ -209,16 +209,17 @@ def export_checkpoints(runs: list[Run], root: Path, clean: Path, out: Path) -> N
     shutil.copyfile(clean / "meta" / "stats.json", out / "noise_reference" / "meta" / "stats.json")
 
 
-def run_demo(preset_name: str, output_dir: Path, work_dir: Path, command: str, launcher: str = "local") -> dict:
-    """`make demo`: the committed demo_models and the scripted expert on the quick benchmark's episode seeds, σ grid
-    and noise reference, plus one LatentFB(20) trained live (reported apart). Writes results.json."""
-    preset, start = PRESETS[preset_name], started()
-    made_file = DEMO_MODELS / "results.json"
+def run_demo(preset_name: str, output_dir: Path, work_dir: Path, command: str, launcher: str = "local",
+             preset: Preset | None = None, models: Path = DEMO_MODELS) -> dict[str, Any]:  # fmt: skip
+    """`make demo`: the committed demo_models (`models`) and the scripted expert on the quick benchmark's episode
+    seeds, σ grid and noise reference, plus one LatentFB(20) trained live (reported apart). Writes results.json."""
+    preset, start = preset or PRESETS[preset_name], started()
+    made_file = models / "results.json"
     if not made_file.is_file():
         raise LatentFBError(str(made_file), "the committed demo models (results.json and checkpoints/)", "no file",
                             "run from the repository's root, or make them with --preset=demo_models")  # fmt: skip
     made = json.loads(made_file.read_text())
-    ckpts, reference = DEMO_MODELS / "checkpoints", DEMO_MODELS / "checkpoints" / "noise_reference"
+    ckpts, reference = models / "checkpoints", models / "checkpoints" / "noise_reference"
     experiments = plan(preset)
     unique = sorted({r for runs in experiments.values() for r in runs}, key=lambda r: r.name)
     # The live model: this head at its shipped defaults, on fresh DART demos, with a progress bar.

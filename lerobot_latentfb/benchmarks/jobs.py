@@ -71,7 +71,7 @@ def collect_demos(env: EnvConfig, root: Path, n_episodes: int, repo_id: str, see
     as a dataset at `root`, kept if it exists (collection is deterministic); returns its number of episodes."""
     if not (root / "meta" / "info.json").is_file():
         datasets.disable_progress_bars()  # HF datasets prints one "Map" bar per saved episode
-        episodes = [e for e in collect_episodes(env, n_episodes, seed, False, execution_noise) if e.success]
+        episodes = [e for e in collect_episodes(env, n_episodes, seed, True, execution_noise) if e.success]
         if not episodes:
             raise LatentFBError("episodes", "at least one successful expert episode", f"0 of {n_episodes}",
                                 "collect more episodes (a larger preset)")  # fmt: skip

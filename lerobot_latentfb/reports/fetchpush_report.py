@@ -1,4 +1,4 @@
-"""RESULTS.md and PNGs of the FetchPush benchmark, from its results.json (written by fetchpush_bench)."""
+"""RESULTS.md and PNGs of the FetchPush benchmark, from its results.json (written by `benchmarks/fetchpush.py`)."""
 
 from pathlib import Path
 from typing import Any
@@ -13,6 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 NAMES = {"bc": "BC", "mdn": "MDN", "mdn_fb": "MDN+FB", "latentfb": "LatentFB (MDN+FB+SW)"}
+CAPPED = "none: a model stopped at the step cap"  # the verdict of a comparison with a model that had not plateaued
 
 
 def pct(mean_std: list[float]) -> str:
@@ -60,12 +61,14 @@ def targets(result: dict[str, Any]) -> list[str]:
 
 def paired_lines(result: dict[str, Any], heads: dict[str, str], reference: str) -> list[str]:
     """Success at σ=0 and AUC with 95% paired-bootstrap intervals per model (over episodes and training seeds),
-    and each model's paired AUC difference to `reference` with its interval and verdict."""
+    and each model's paired AUC difference to `reference` with its interval and verdict. A comparison with a model
+    that stopped at the step cap gets no verdict: it would favour the faster learner, not the more robust head."""
     runs = result["runs"]
     if not all("episode_success" in r for r in runs.values()):
         return []  # results.json written before per-episode outcomes were kept
-    arms = {label: np.asarray([r["episode_success"] for name, r in runs.items() if name.startswith(prefix)], float)
-            for label, prefix in heads.items()}  # fmt: skip
+    members = {label: [r for name, r in runs.items() if name.startswith(prefix)] for label, prefix in heads.items()}
+    arms = {label: np.asarray([r["episode_success"] for r in rs], float) for label, rs in members.items()}
+    capped = {label for label, rs in members.items() if any(r.get("plateau_step") is None for r in rs)}
     if result.get("expert"):
         arms["scripted expert"] = np.asarray([result["expert"]["episode_success"]], float)
     c = compare(arms, result["noise_scales"], reference=reference)
@@ -74,6 +77,7 @@ def paired_lines(result: dict[str, Any], heads: dict[str, str], reference: str) 
     for label, arm in c["arms"].items():
         s0, auc = arm["rows"][0], arm["auc"]
         d = c["comparisons"].get(label)
+        verdict = (CAPPED if {label, reference} & capped else d["auc"]["verdict"]) if d else ""
         diff = (
             f"{100 * d['auc']['difference']:+.1f} [{100 * d['auc']['low']:+.1f}, {100 * d['auc']['high']:+.1f}]"
             if d
@@ -82,7 +86,7 @@ def paired_lines(result: dict[str, Any], heads: dict[str, str], reference: str) 
         lines.append(
             f"| {label} | {arm['n_training_seeds']} | {100 * s0['mean']:.1f} [{100 * s0['low']:.1f}, "
             f"{100 * s0['high']:.1f}] | {100 * auc['mean']:.1f} [{100 * auc['low']:.1f}, {100 * auc['high']:.1f}] | "
-            + (f"{diff} | {d['auc']['verdict']} |" if d else "— | reference |")
+            + (f"{diff} | {verdict} |" if d else "— | reference |")
         )  # fmt: skip
     return [*lines, "", "Intervals: paired bootstrap over the shared episode seeds (and training seeds), "
             "`evaluation/paired.py`; with one training seed they ignore training-seed variance.", ""]  # fmt: skip
@@ -124,12 +128,48 @@ def head_settings(result: dict[str, Any]) -> str:
                      for h, d in result["head_defaults"].items())  # fmt: skip
 
 
+def demo_lines(result: dict[str, Any]) -> list[str]:
+    """Where the demo's models come from (the committed quick-protocol checkpoints), in the header's list."""
+    made = result["models_made_by"]
+    return [f"- models: the quick benchmark's LatentFB(20) and MDN(20), every training seed, trained under its "
+            f"protocol by `{made['command']}` at commit {made['commit']} and committed in "
+            "`benchmarks/fetchpush/demo_models/checkpoints/`; evaluated here on the quick benchmark's episode seeds, "
+            "σ grid and noise reference, so their rows are the benchmark's"]  # fmt: skip
+
+
+def live_lines(result: dict[str, Any]) -> list[str]:
+    """The model trained live by the demo: how training went and how it does, compared with nothing."""
+    live, p = result["live"], result["live_preset_config"]
+    first, last = live["curve"][0], live["curve"][-1]
+    kept = next(row for row in live["curve"] if row["step"] == live["kept_step"])
+    stop = (f"reached its held-out plateau at step {live['plateau_step']}" if live["plateau_step"] is not None
+            else f"**stopped at the {p['plateau']['max_steps']}-step cap, still improving**")  # fmt: skip
+    return [
+        f"## Trained live: {live['name']} on {live['n_train_episodes']} fresh DART demos",
+        "",
+        f"To show training work on this machine: LatentFB(20) at its shipped defaults, batch {p['batch_size']}, "
+        f"trained until the held-out demos stopped improving (`training.Plateau` {p['plateau']}). It {stop}. "
+        f"Held-out action error (normalised units) {first['val_action_mse']:.3f} at step {first['step']} → "
+        f"{last['val_action_mse']:.3f} at step {last['step']}; the weights of step {live['kept_step']} "
+        f"({kept['val_action_mse']:.3f}) are kept.",
+        "",
+        "| σ | " + " | ".join(f"{s:g}" for s in result["noise_scales"]) + " | AUC |",
+        "|---" * (len(result["noise_scales"]) + 2) + "|",
+        "| success (%) | " + " | ".join(f"{100 * v:.0f}" for v in live["success"]) + f" | {100 * live['auc']:.1f} |",
+        "",
+        f"It has fewer demos ({live['n_train_episodes']} vs {result['n_train_episodes']}) and a lower step cap than "
+        "the committed models, so it is compared with nothing; the comparison above is the benchmark's.",
+        "",
+    ]
+
+
 def write_results(result: dict[str, Any], output_dir: Path) -> Path:
     t, p = result["tables"], result["preset_config"]
     lines = [
         f"# FetchPush benchmark ({result['preset']} preset)",
         "",
         *header(result, "results.json", f" (training {result['train_seconds']:.0f} s)"),
+        *(demo_lines(result) if "models_made_by" in result else []),
         f"- data: {result['n_train_episodes']} DART demos kept of {p['n_demos']} (scripted expert, execution noise "
         f"{p['execution_noise']}, clean actions recorded; seeds 0…), the last {p['val_fraction']:.0%} held out for "
         f"the plateau; evaluation: {p['n_eval_episodes']} episodes per scale on seeds {result['episode_seeds'][0]}…"
@@ -160,6 +200,7 @@ def write_results(result: dict[str, Any], output_dir: Path) -> Path:
         lines += paired_lines(result, {"LatentFB(20)": "latentfb_C20", "MDN(20)": "mdn_C20"}, "MDN(20)")
         plot_curves(result, {"LatentFB(20)": "latentfb_C20", "MDN(20)": "mdn_C20"}, output_dir / "robustness.png",
                     "FetchPush: success vs observation noise")  # fmt: skip
+        lines += live_lines(result) if "live" in result else []
     if "skills" in t:
         lines += ["## (a) by number of skills (paper Table IV a)", ""]
         lines += grid_table(t["skills"], [("MDN", "mdn"), ("LatentFB", "latentfb")], p["skills_grid"], str)

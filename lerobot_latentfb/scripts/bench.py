@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lerobot_latentfb.benchmarks import get_benchmark
-from lerobot_latentfb.provenance import command_line
+from lerobot_latentfb.provenance import changes_since, command_line
 from lerobot_latentfb.scripts.cli import guarded, parse
 
 
@@ -48,6 +48,7 @@ def run(cfg: BenchConfig) -> Path:
     if cfg.report_only:
         result = json.loads((output_dir / benchmark.results_file(preset)).read_text())
         result["report_command"] = command_line()
+        result["code_since"] = changes_since(result.get("commit"))
     else:
         result = benchmark.run(preset, output_dir, cfg.work_dir or benchmark.work_dir, command_line(), cfg.launcher)
     path = benchmark.write_report(result, output_dir)
