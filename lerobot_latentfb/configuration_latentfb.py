@@ -59,6 +59,7 @@ class LatentFBConfig(PreTrainedConfig):
     # Observation history length: 1 = the current frame (paper FetchPush); > 1 adds an LSTM over the last
     # n_obs_steps frames to the backbone (paper's writing task), with an observation queue at inference.
     n_obs_steps: int = 1
+    n_action_steps: int = 1  # one action per step, as in the paper; LeRobot's helpers read config.n_action_steps
 
     normalization_mapping: dict[str, NormalizationMode] = field(
         default_factory=lambda: {
@@ -191,6 +192,9 @@ class LatentFBConfig(PreTrainedConfig):
             raise LatentFBError(
                 "policy.n_obs_steps", "an integer ≥ 1", repr(self.n_obs_steps), "pass --policy.n_obs_steps=1"
             )
+        if self.n_action_steps != 1 or not isinstance(self.n_action_steps, int):
+            raise LatentFBError("policy.n_action_steps", "1 (one action per step, as in the paper)",
+                                repr(self.n_action_steps), "pass --policy.n_action_steps=1")  # fmt: skip
         if self.vision_backbone not in VISION_BACKBONES:
             raise LatentFBError("policy.vision_backbone", f"one of {VISION_BACKBONES}", repr(self.vision_backbone),
                                 "pass --policy.vision_backbone=resnet18")  # fmt: skip

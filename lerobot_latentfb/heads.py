@@ -136,7 +136,8 @@ class SkillHead(nn.Module):
         """z for execution: the encoder mean, or a sample z ~ q(z|o) when asked (variational only)."""
         if sample and self.variational:
             mean, std = self.encode(h)
-            return mean + std * torch.randn_like(mean)
+            # mean + std · ε, written in place on the fresh ε: the same floats, two fewer tensors per control step
+            return torch.randn_like(mean).mul_(std).add_(mean)
         return self.encoder(h)
 
     def act(
@@ -170,7 +171,7 @@ class SkillHead(nn.Module):
                 action = torch.tanh(action)
         if sample_action:
             stds = eq.positive_std(self.action_std(z).view(-1, self.n_skills, self.action_dim), self.action_floor)
-            action = action + stds[torch.arange(len(skill)), skill] * torch.randn_like(action)
+            action = torch.randn_like(action).mul_(stds[torch.arange(len(skill)), skill]).add_(action)  # as z above
         return action, z, skill
 
     def infer(self, h: Tensor, action: Tensor | None, sample_latent: bool) -> SkillInference:

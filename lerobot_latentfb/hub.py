@@ -1,4 +1,4 @@
-"""The hub: the model card of a latentfb policy, and pushing a checkpoint that already exists.
+"""Pushing a checkpoint to the hub; the model card it uploads is `model_card.py`'s.
 
 `lerobot-train --policy.push_to_hub=true --policy.repo_id=<user>/<name>` pushes through LeRobot's own
 `push_model_to_hub`, which asks the policy for its card (`LatentFBPolicy.generate_model_card` → `model_card`).

@@ -3,9 +3,10 @@
 import logging
 import math
 from collections import deque
+from typing import Unpack
 
 import torch
-from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.policies.pretrained import ActionSelectKwargs, PreTrainedPolicy
 from lerobot.utils.constants import ACTION
 from safetensors import safe_open
 from torch import Tensor, nn
@@ -14,6 +15,7 @@ from lerobot_latentfb.backbones import FrozenTextEncoder, ImageEncoder, StateBac
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.heads import BCHead, SkillHead, SkillInference
+from lerobot_latentfb.model_card import model_card
 
 
 class LatentFB(nn.Module):
@@ -25,6 +27,7 @@ class LatentFB(nn.Module):
 
     def __init__(self, config: LatentFBConfig):
         super().__init__()
+        self.config = config  # act() reads the execution settings (sample_latent, …) on each call
         self.images = None
         if config.image_keys:
             self.images = ImageEncoder(config.image_keys, config.vision_backbone, config.image_feature_dim,
@@ -50,6 +53,18 @@ class LatentFB(nn.Module):
             return self.backbone.current_observation(obs), self.backbone(obs)
         obs, trunk_input = self.observation(obs, batch)
         return obs, self.backbone(trunk_input)
+
+    def act(
+        self, batch: dict[str, Tensor], obs: Tensor, previous_skill: Tensor | None = None
+    ) -> tuple[Tensor, Tensor | None, Tensor | None]:
+        """Algorithm 1 on a checked batch: the action u (B, A), latent z (B, S) and skill c (B,); z and c are None
+        for bc. `obs` is the observation vector (B, D), or the last n_obs_steps of them (B, T, D) for the history
+        encoder; cameras and the task are read from `batch`. `previous_skill` is the last step's (hysteresis)."""
+        if self.has_context:
+            obs = self.observation(obs, batch)[1]
+        cfg = self.config
+        return self.head.act(self.backbone(obs), cfg.sample_latent, cfg.skill_selection, cfg.sample_action,
+                             previous_skill, cfg.skill_persistence)  # fmt: skip
 
     def observation(self, state: Tensor, batch: dict) -> tuple[Tensor, Tensor]:
         """(o, trunk input) with cameras and / or a task.
@@ -143,8 +158,11 @@ class LatentFBPolicy(PreTrainedPolicy):
         resolve_tasks(config, dataset_meta)  # LeRobot's make_policy passes the dataset's metadata here
         self.config = config
         self.model = LatentFB(config)
-        # Read on every select_action: computed once here (the config properties rebuild the list on each access)
-        self.image_keys = config.image_keys
+        # Read on every select_action: computed once here (the config properties rebuild their lists on each access).
+        # (key, dimension) of every low-dim input, without and with the action (forward).
+        inputs = tuple((key, config.input_features[key].shape[0]) for key in config.state_keys)
+        self._expected = {False: inputs, True: (*inputs, (ACTION, config.action_dim))}
+        self.image_keys, self._image_shape = config.image_keys, config.image_shape
         self.training_forwards = 0  # training-mode forward calls: the step a non-finite loss names
         self.reset()
 
@@ -152,8 +170,7 @@ class LatentFBPolicy(PreTrainedPolicy):
         return self.parameters()
 
     def generate_model_card(self, dataset_repo_id, model_type, license, tags, cfg=None, dataset_meta=None):
-        """LeRobot's push_model_to_hub asks for the card here: ours says what the model is (hub.model_card)."""
-        from lerobot_latentfb.hub import model_card
+        """LeRobot's push_model_to_hub asks for the card here: ours says what the model is (model_card.py)."""
         from lerobot_latentfb.provenance import command_line
 
         return model_card(self.config, self.config.repo_id, dataset_repo_id, command_line())
@@ -163,9 +180,10 @@ class LatentFBPolicy(PreTrainedPolicy):
         self.last_skill: Tensor | None = None  # (B,) skill executed by the last select_action
         self.last_latent: Tensor | None = None  # (B, S) latent z of the last select_action
         self.skill_switches: Tensor | None = None  # (B,) times the executed skill changed since reset
-        # The last n_obs_steps observation vectors (history encoder only), filled with the first one at
+        # The last n_obs_steps observation vectors (history encoder only, else None), filled with the first one at
         # the start of a rollout, as LeRobot's policies do.
-        self._obs_queue: deque[Tensor] = deque(maxlen=self.config.n_obs_steps)
+        n = self.config.n_obs_steps
+        self._obs_queue: deque[Tensor] | None = deque(maxlen=n) if n > 1 else None
 
     # --- input checks -------------------------------------------------------------------------------
     def _check_batch(self, batch: dict[str, Tensor], need_action: bool, history: bool = False) -> None:
@@ -174,10 +192,9 @@ class LatentFBPolicy(PreTrainedPolicy):
         if not isinstance(batch, dict):
             raise LatentFBError("batch", "a dict of feature name → tensor", type(batch).__name__,
                                 "pass e.g. {'observation.state': tensor of shape (B, D)}")  # fmt: skip
-        expected = {k: self.config.input_features[k].shape[0] for k in self.config.state_keys}
-        if need_action:
-            expected[ACTION] = self.config.action_dim
-        for key, dim in expected.items():
+        expected = self._expected[need_action]
+        sizes: set[int] = set()  # the batch sizes B seen: more than one is an error, named key by key below
+        for key, dim in expected:
             if key not in batch:
                 raise LatentFBError(
                     key,
@@ -200,11 +217,13 @@ class LatentFBPolicy(PreTrainedPolicy):
                 )
             if value.dtype != torch.float32:  # LeRobot's processors give float32; a cast here would hide a bug
                 raise LatentFBError(key, "dtype torch.float32", str(value.dtype), "convert with tensor.float()")
+            sizes.add(value.shape[0])
         for key in self.image_keys:
             self._check_image(batch, key)
-        sizes = {key: batch[key].shape[0] for key in [*expected, *self.image_keys]}
-        if len(set(sizes.values())) > 1:
-            raise LatentFBError("batch", "one batch size B for every feature", f"sizes {sizes}",
+            sizes.add(batch[key].shape[0])
+        if len(sizes) > 1:
+            found = {key: batch[key].shape[0] for key in [*(k for k, _ in expected), *self.image_keys]}
+            raise LatentFBError("batch", "one batch size B for every feature", f"sizes {found}",
                                 "stack the same frames for every key")  # fmt: skip
 
     def _check_image(self, batch: dict[str, Tensor], key: str) -> None:
@@ -213,7 +232,7 @@ class LatentFBPolicy(PreTrainedPolicy):
             raise LatentFBError(key, "this camera, which the policy was trained with",
                                 f"keys {sorted(k for k in batch if isinstance(k, str))}",
                                 "feed every camera in config.image_keys (check the env's camera names)")  # fmt: skip
-        value, shape = batch[key], self.config.image_shape
+        value, shape = batch[key], self._image_shape
         if not isinstance(value, Tensor) or value.ndim != 4 or tuple(value.shape[1:]) != shape:
             found = f"shape {tuple(value.shape)}" if isinstance(value, Tensor) else type(value).__name__
             channels_last = isinstance(value, Tensor) and value.ndim == 4 and value.shape[-1] == 3
@@ -276,35 +295,41 @@ class LatentFBPolicy(PreTrainedPolicy):
         )  # fmt: skip
 
     # --- execution ----------------------------------------------------------------------------------
-    @torch.no_grad()
-    def select_action(self, batch: dict[str, Tensor]) -> Tensor:
-        """Algorithm 1 for a batch of observations: (B, A). Sets `last_skill` and `last_latent`."""
+    def select_action(self, batch: dict[str, Tensor], **kwargs: Unpack[ActionSelectKwargs]) -> Tensor:
+        """Algorithm 1 for a batch of observations: (B, A). Sets `last_skill`, `last_latent` and `skill_switches`.
+
+        `kwargs`: PreTrainedPolicy's signature (`noise`, for diffusion / flow policies); Algorithm 1 has no use for it.
+        """
+        if torch.is_grad_enabled():  # no_grad only when needed: entering it costs ~10 µs a step, and rollouts
+            with torch.no_grad():  # (lerobot-eval: inference_mode) already run with grad off
+                return self.select_action(batch)
         if self.training:  # checked, not forced: Module.eval() walks every submodule on each call
             self.eval()
         self._check_batch(batch, need_action=False)
-        model, cfg = self.model, self.config
-        obs = model.backbone.observation_vector(batch)
-        self._check_finite(batch, obs)
-        if cfg.n_obs_steps > 1:
-            while len(self._obs_queue) < cfg.n_obs_steps - 1:
-                self._obs_queue.append(obs)
-            self._obs_queue.append(obs)
-            obs = torch.stack(list(self._obs_queue), dim=1)  # (B, T, D)
-        if model.has_context:
-            obs = model.observation(obs, batch)[1]
-        h = model.backbone(obs)
-        if not cfg.has_skills:
-            return model.head.act(h)[0]
+        obs = self.model.backbone.observation_vector(batch)
+        if not torch.compiler.is_compiling():  # its .item() would break a torch.compile graph: eager calls only
+            self._check_finite(batch, obs)
+        if self._obs_queue is not None:
+            obs = self._history(obs)
         previous = self.last_skill
-        action, z, skill = model.head.act(
-            h, cfg.sample_latent, cfg.skill_selection, cfg.sample_action, previous, cfg.skill_persistence
-        )
+        action, z, skill = self.model.act(batch, obs, previous)
+        if skill is None:  # bc: no skills to record
+            return action
         same_batch = previous is not None and len(previous) == len(skill)
         switches = self.skill_switches + (skill != previous) if same_batch else torch.zeros_like(skill)
-        # Plain attribute writes: Module.__setattr__ checks parameters, buffers and submodules on every write, a
-        # per-step cost that the control loop pays three times.
-        self.__dict__.update(last_latent=z, last_skill=skill, skill_switches=switches)
+        # Written into __dict__: Module.__setattr__ checks parameters, buffers and submodules on every write, a
+        # per-step cost the control loop would pay three times; item writes (not __dict__.update) are what
+        # torch.compile traces without a graph break.
+        state = self.__dict__
+        state["last_latent"], state["last_skill"], state["skill_switches"] = z, skill, switches
         return action
+
+    def _history(self, obs: Tensor) -> Tensor:
+        """(B, T, D): the last n_obs_steps observation vectors; a rollout's first one fills the queue."""
+        while len(self._obs_queue) < self._obs_queue.maxlen - 1:
+            self._obs_queue.append(obs)
+        self._obs_queue.append(obs)
+        return torch.stack(list(self._obs_queue), dim=1)
 
     def goals_and_gains(self) -> tuple[Tensor, Tensor]:
         """Each skill's latent goal g_c (C, S) and gain K_c (C, A, S); for `mdn` read off its linear means (eq. 2)."""
@@ -313,8 +338,8 @@ class LatentFBPolicy(PreTrainedPolicy):
                                 "bc has no goals or gains; train a skill head")  # fmt: skip
         return self.model.head.goals_and_gains()
 
-    def predict_action_chunk(self, batch: dict[str, Tensor]) -> Tensor:
-        """(B, 1, A): one action per step, as in the paper."""
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs: Unpack[ActionSelectKwargs]) -> Tensor:
+        """(B, n_action_steps = 1, A): one action per step, as in the paper (kwargs: as select_action)."""
         return self.select_action(batch).unsqueeze(1)
 
     @torch.no_grad()
