@@ -1,6 +1,6 @@
 """What every benchmark shares: the `Benchmark` record the registry lists, the episode-seed ranges, the settings
-several benchmarks pin, and the results file; the provenance header of every report (command, commit, machine,
-wall time) is re-exported. The jobs they run (collect, train, robustness) and where they run are `jobs.py`'s.
+several benchmarks pin, and the results file. The jobs they run (collect, train, robustness) and where they run are
+`jobs.py`'s; the provenance of a result and its report header are `provenance.py`'s.
 """
 
 import json
@@ -10,7 +10,6 @@ from pathlib import Path
 from typing import Any
 
 from lerobot_latentfb.errors import LatentFBError
-from lerobot_latentfb.provenance import header, provenance, started  # noqa: F401  (the benchmarks' imports)
 
 RESULTS_JSON = "results.json"
 

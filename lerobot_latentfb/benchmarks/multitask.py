@@ -25,12 +25,13 @@ import numpy as np
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from lerobot_latentfb.benchmarks.core import HELD_OUT_SEED, TUNING_SEED, Benchmark, provenance, save, started
+from lerobot_latentfb.benchmarks.core import HELD_OUT_SEED, TUNING_SEED, Benchmark, save
 from lerobot_latentfb.benchmarks.jobs import TrainJob, collect_demos, reusable, robustness, run_jobs, train_all
 from lerobot_latentfb.envs.metaworld import MetaworldStateEnvConfig, resolve_tasks
 from lerobot_latentfb.evaluation.latents import encode_episodes
 from lerobot_latentfb.evaluation.loading import load_policy
 from lerobot_latentfb.evaluation.paired import compare
+from lerobot_latentfb.provenance import provenance, started
 from lerobot_latentfb.reports.multitask_report import write_report
 from lerobot_latentfb.reports.skill_report import skill_summary
 from lerobot_latentfb.training import Plateau

@@ -14,20 +14,13 @@ from typing import Any
 
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from lerobot_latentfb.benchmarks.core import (
-    DETERMINISTIC,
-    EARLIER_LATENTFB,
-    Benchmark,
-    header,
-    provenance,
-    save,
-    started,
-)  # fmt: skip
+from lerobot_latentfb.benchmarks.core import DETERMINISTIC, EARLIER_LATENTFB, Benchmark, save
 from lerobot_latentfb.benchmarks.jobs import TrainJob, collect_demos, train_all
 from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.latents import encode_episodes
 from lerobot_latentfb.evaluation.loading import load_policy
+from lerobot_latentfb.provenance import header, provenance, started
 from lerobot_latentfb.reports.skill_report import skill_summary
 from lerobot_latentfb.reports.stability_report import stability_summary
 

@@ -19,16 +19,7 @@ import numpy as np
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from lerobot_latentfb.benchmarks.core import (
-    DETERMINISTIC,
-    EARLIER_LATENTFB,
-    EVAL_SEED,
-    Benchmark,
-    header,
-    provenance,
-    save,
-    started,
-)  # fmt: skip
+from lerobot_latentfb.benchmarks.core import DETERMINISTIC, EARLIER_LATENTFB, EVAL_SEED, Benchmark, save
 from lerobot_latentfb.benchmarks.jobs import TrainJob, train_all
 from lerobot_latentfb.datasets import letters
 from lerobot_latentfb.envs.writing import WritingEnvConfig
@@ -36,6 +27,7 @@ from lerobot_latentfb.evaluation.latent_frechet import evaluate_latent_frechet
 from lerobot_latentfb.evaluation.latents import encode_episodes
 from lerobot_latentfb.evaluation.loading import load_policy
 from lerobot_latentfb.evaluation.skill_stats import usage_by_task
+from lerobot_latentfb.provenance import header, provenance, started
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
