@@ -22,12 +22,13 @@ $(BIN)/.installed: pyproject.toml
 
 install: $(BIN)/.installed
 
-# The same checks as `make lint`, then the suite: the two cannot drift apart.
+# The same checks as `make lint`, then the suite: the two cannot drift apart. Two worker processes, one per core
+# (the tests are one-thread torch and subprocesses); a file's tests stay in one worker, sharing its fixtures.
 test: lint
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile --durations=15
 
 test-fast: install
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile -m "not slow"
 
 demo: install
 	$(BIN)/latentfb-bench --preset=demo

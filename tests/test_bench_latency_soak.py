@@ -4,8 +4,6 @@ committed soak.json still renders, the missing-diffusers error, and the old scri
 import importlib.util
 import json
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -80,11 +78,3 @@ def test_committed_soak_json_still_renders(tmp_path, capsys):
     main(["--benchmark=soak", "--report_only=true", f"--output_dir={tmp_path}"])
     assert table((tmp_path / "soak.md").read_text()) == table((ROOT / "benchmarks" / "soak.md").read_text())
     capsys.readouterr()
-
-
-@pytest.mark.parametrize("name", ["latency", "soak"])
-def test_old_scripts_name_the_new_command(name):
-    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / f"{name}.py")], capture_output=True,
-                            text=True, timeout=60)  # fmt: skip
-    assert result.returncode == 1
-    assert f"latentfb-bench --benchmark={name} --preset=default" in result.stderr

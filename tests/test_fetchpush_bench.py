@@ -43,7 +43,7 @@ def test_aggregate_is_mean_and_std_over_training_seeds():
 def test_tiny_benchmark_writes_results_tables_and_plots(tmp_path):
     tiny = bench.Preset(
         n_demos=6, skills_grid=(), fractions=(0.5, 1.0), seeds=(0,), noise_scales=(0.0, 0.3), n_eval_episodes=2,
-        experiments=("fractions", "ablation"), val_fraction=0.25, batch_size=32,
+        experiments=("fractions", "ablation"), val_fraction=0.25, batch_size=32, workers=1,
         plateau=Plateau(eval_every=10, patience=1, min_steps=10, max_steps=20),
     )  # fmt: skip
     out = tmp_path / "results"

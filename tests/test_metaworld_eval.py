@@ -1,5 +1,9 @@
-"""A multi-task, camera + state + task-string latentfb policy through LeRobot's own `--env.type=metaworld`:
-latentfb-collect → lerobot-train → lerobot-eval, all real subprocesses on real MuJoCo envs."""
+"""A multi-task, camera + state + task-string latentfb policy through LeRobot's metaworld env: latentfb-collect
+(LeRobot's own `--env.type=metaworld`) → lerobot-train → lerobot-eval, all real subprocesses on real MuJoCo envs.
+
+lerobot-eval runs `--env.type=metaworld_state` at 480² with `agent_pos`: LeRobot's MetaworldEnv (a subclass: its
+render, its upright flip, its 4 state dims) with shadows off and a step limit it honours. LeRobot's own env type runs
+every episode to 500 steps at 2–4 steps/s here (5 to 10 minutes for one episode), the same code path."""
 
 import json
 import os
@@ -36,8 +40,9 @@ def test_lerobot_eval_runs_a_multi_task_camera_policy_on_lerobots_metaworld_env(
     ckpt = tmp_path / "run" / "checkpoints" / "last" / "pretrained_model"
     config = json.loads((ckpt / "config.json").read_text())
     assert len(config["task_names"]) == 2 and config["input_features"]["observation.image"]["shape"] == [3, 64, 64]
-    # One episode of one task: the env renders 480², the saved preprocessor resizes it, the policy reads the env's
-    # task description (an unknown string would stop the run with a LatentFBError).
-    info = lerobot_eval(ckpt, tmp_path / "eval", "--env.type=metaworld", "--env.task=reach-v3", "--eval.n_episodes=1",
-                        "--eval.batch_size=1", timeout=1800)  # fmt: skip
+    # One 10-step episode of one task: the env renders 480², the saved preprocessor resizes it, the policy reads the
+    # env's task description (an unknown string would stop the run with a LatentFBError).
+    info = lerobot_eval(ckpt, tmp_path / "eval", "--env.type=metaworld_state", "--env.task=reach-v3",
+                        "--env.image_size=480", "--env.state=agent_pos", "--env.episode_length=10",
+                        "--eval.n_episodes=1", "--eval.batch_size=1", timeout=600)  # fmt: skip
     assert info["overall"]["n_episodes"] == 1 and 0.0 <= info["overall"]["pc_success"] <= 100.0

@@ -73,8 +73,9 @@ PRESETS = {
     # fractions=(0.25,), which adds the 25%-data arms (6 more models), is left out.
     "study": StudyPreset(1000, 0.3, 0.1, 256, Plateau(), (0.0, 0.1, 0.2, 0.3), TUNING, 50, 100, (0, 1, 2),
                          clean_seeds=2),
+    # The pipeline in a minute (tests); one worker: its jobs run in this process, without a pool's start-ups.
     "study_tiny": StudyPreset(8, 0.3, 0.25, 32, Plateau(eval_every=10, patience=1, min_steps=10, max_steps=30),
-                              (0.0, 0.3), {h: ({}, LR3) for h in TUNING}, 2, 2, (0, 1)),
+                              (0.0, 0.3), {h: ({}, LR3) for h in TUNING}, 2, 2, (0, 1), workers=1),
 }  # fmt: skip
 
 
