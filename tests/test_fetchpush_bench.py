@@ -2,14 +2,19 @@
 
 import dataclasses
 import json
+from pathlib import Path
 
 import pytest
+import torch
 
 from lerobot_latentfb.benchmarks import fetchpush as bench
 from lerobot_latentfb.benchmarks import study
 from lerobot_latentfb.errors import LatentFBError
+from lerobot_latentfb.evaluation.loading import load_policy
 from lerobot_latentfb.reports.fetchpush_report import write_results
 from lerobot_latentfb.training import Plateau
+
+ROOT = Path(__file__).parents[1]
 
 
 def test_plan_shares_identical_runs_between_experiments():
@@ -135,3 +140,21 @@ def test_a_cache_root_made_under_another_protocol_is_refused(tmp_path):
     )
     with pytest.raises(LatentFBError, match="protocol.json.*another --work_dir"):
         open_cache(tmp_path, protocol)
+
+
+def test_the_committed_demo_models_are_quick_protocol_models_and_load():
+    """`make demo` evaluates benchmarks/fetchpush/demo_models: the quick benchmark's LatentFB(20) and MDN(20) arms,
+    every training seed, trained under its protocol (the same cache root), and they load and act here."""
+    made = json.loads((ROOT / bench.DEMO_MODELS / "results.json").read_text())
+    quick = json.loads((ROOT / "benchmarks" / "fetchpush" / "quick" / "results.json").read_text())
+    assert sorted(made["runs"]) == [f"{h}_C20_f100_s{s}" for h in ("latentfb", "mdn") for s in (0, 1, 2)]
+    protocol = ("n_demos", "execution_noise", "val_fraction", "batch_size", "plateau")  # what the cache is keyed by
+    quick_preset = json.loads(json.dumps(dataclasses.asdict(bench.PRESETS["quick"])))
+    assert {k: made["preset_config"][k] for k in protocol} == {k: quick_preset[k] for k in protocol}
+    assert made["episode_seeds"] == quick["episode_seeds"] and made["noise_scales"] == quick["noise_scales"]
+    for name, run in made["runs"].items():
+        assert run["arm"] == quick["runs"][name]["arm"], name
+        loaded = load_policy(name, ROOT / bench.DEMO_MODELS / "checkpoints" / name, None, "cpu")
+        state = {"observation.state": torch.zeros(2, 28)}  # FetchPush: 25-d robot + object state and the goal
+        action = loaded.postprocessor(loaded.policy.select_action(loaded.preprocessor(state)))
+        assert action.shape == (2, 3) and torch.isfinite(action).all()
