@@ -93,8 +93,9 @@ def test_multi_process_training_across_two_cpu_processes(switching_dataset, tmp_
     (`--mpirun_hostfile`), which this machine lacks. torchrun, the launcher `accelerate launch --multi_gpu` uses,
     starts the two processes, and LeRobot's Accelerator picks them up from the environment (MULTI_CPU)."""
     torchrun = str(Path(sys.executable).with_name("torchrun"))
+    script = str(Path(__file__).with_name("torchrun_train.py"))  # LeRobot's main, without its teardown (see there)
     cmd = [
-        torchrun, "--standalone", "--nnodes=1", "--nproc_per_node=2", LEROBOT_TRAIN, "--policy.type=latentfb",
+        torchrun, "--standalone", "--nnodes=1", "--nproc_per_node=2", script, "--policy.type=latentfb",
         "--policy.device=cpu", "--policy.n_skills=4", "--dataset.repo_id=local/switching",
         f"--dataset.root={switching_dataset}", f"--output_dir={tmp_path / 'run'}", "--steps=4", "--batch_size=8",
         "--save_freq=4", "--log_freq=2", "--num_workers=0", "--wandb.enable=false",

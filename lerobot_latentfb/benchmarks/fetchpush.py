@@ -233,14 +233,18 @@ def run_demo(preset_name: str, output_dir: Path, work_dir: Path, command: str, l
     live_ckpt = variant(train(replace(job, progress=True)), live_run.arm.execution,
                         live_root / "variants" / live_run.name / "pretrained_model")  # fmt: skip
     train_seconds = time.time() - start["start"]
-    env, cache = FetchPushEnvConfig(render_mode=None), work_dir / "demo_eval"
-    rows = [(r.name, ckpts / r.name) for r in unique] + [("live_" + live_run.name, live_ckpt)]
-    calls = [([path], [name], env, preset.noise_scales, EVAL_SEED, preset.n_eval_episodes, reference,
-              cache / f"{name}.json") for name, path in rows]  # fmt: skip
+    # Cached evaluations: the committed models' under the commit that made them, the live model's in its run folder
+    # (a retrained live model replaces that folder, and its evaluation with it).
+    grid = f"{EVAL_SEED}_{preset.n_eval_episodes}x{'-'.join(map(str, preset.noise_scales))}"
+    env, cache = FetchPushEnvConfig(render_mode=None), work_dir / "demo_eval" / f"{made['commit']}_{grid}"
+    rows = [(r.name, ckpts / r.name, cache / f"{r.name}.json") for r in unique]
+    rows.append(("live_" + live_run.name, live_ckpt, job.out / f"robustness_{grid}.json"))
+    calls = [([path], [name], env, preset.noise_scales, EVAL_SEED, preset.n_eval_episodes, reference, out)
+             for name, path, out in rows]  # fmt: skip
     calls.append(([], [], env, preset.noise_scales, EVAL_SEED, preset.n_eval_episodes, reference,
                   cache / "expert.json", True))  # fmt: skip
     evaluated = run_jobs(robustness, calls, preset.workers, launcher, "robustness sweeps")
-    per_run = {name: result["policies"][name] for (name, _), result in zip(rows, evaluated, strict=False)}
+    per_run = {name: result["policies"][name] for (name, *_), result in zip(rows, evaluated[:-1], strict=True)}
     training = {r.name: {k: made["runs"][r.name][k] for k in TRAINING_KEYS} for r in unique}
     result = assemble(preset_name, preset, command, start, experiments, per_run, evaluated[-1], training,
                       made["n_train_episodes"], train_seconds)  # fmt: skip
