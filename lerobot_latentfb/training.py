@@ -64,13 +64,11 @@ class Plateau:
 @torch.no_grad()
 def held_out_metrics(policy: LatentFBPolicy, frames: dict[str, torch.Tensor]) -> dict[str, float]:
     """Held-out loss and executed-action MSE; a fixed RNG for the loss's z-samples, training RNG untouched."""
-    cfg = policy.config
-    execution = (cfg.sample_latent, cfg.skill_selection, cfg.sample_action) if cfg.has_skills else ()
     with torch.random.fork_rng():
         torch.manual_seed(0)
         loss = policy.forward(frames)[0].item()
-        _, h = policy.model.features(frames)  # the model itself: works for history windows too
-        action = policy.model.head.act(h, *execution)[0]  # Algorithm 1's action (persistence needs a rollout)
+        obs = policy.model.backbone.observation_vector(frames)  # the model itself: works for history windows too
+        action = policy.model.act(frames, obs)[0]  # Algorithm 1 (no previous skill: persistence needs a rollout)
     return {"val_loss": loss, "val_action_mse": ((action - frames["action"]) ** 2).mean().item()}
 
 

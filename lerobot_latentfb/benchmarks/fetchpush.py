@@ -124,6 +124,11 @@ def plan(preset: Preset) -> dict[str, list[Run]]:
     return runs
 
 
+def unique_runs(experiments: dict[str, list[Run]]) -> list[Run]:
+    """Every run the experiments need, once each, by name."""
+    return sorted({r for runs in experiments.values() for r in runs}, key=lambda r: r.name)
+
+
 def mean_std(values: list[float]) -> tuple[float, float]:
     return float(np.mean(values)), float(np.std(values))
 
@@ -160,7 +165,7 @@ def run_benchmark(
     root = open_cache(work_dir, preset.protocol)
     data = collect_both(root, preset.protocol)
     experiments = plan(preset)
-    unique = sorted({r for runs in experiments.values() for r in runs}, key=lambda r: r.name)
+    unique = unique_runs(experiments)
     models = list({r.arm.model.with_seed(r.seed) for r in unique})
     train_models(models, preset.protocol, data, root, preset.workers, "training models", launcher)
     train_seconds = time.time() - start["start"]
@@ -180,7 +185,7 @@ def assemble(preset_name: str, preset: Preset, command: str, start: dict[str, An
              per_run: dict[str, dict[str, Any]], expert: dict[str, Any], training: dict[str, dict[str, Any]],
              n_train_episodes: int, train_seconds: float) -> dict[str, Any]:  # fmt: skip
     """results.json's content: per run its outcomes and training summary, the tables over training seeds."""
-    unique = sorted({r for runs in experiments.values() for r in runs}, key=lambda r: r.name)
+    unique = unique_runs(experiments)
     label = {"skills": lambda r: (r.head, r.n_skills), "fractions": lambda r: (r.head, r.fraction),
              "ablation": lambda r: r.head, "demo": lambda r: r.head}  # fmt: skip
     tables = {exp: aggregate(runs, per_run, label[exp]) for exp, runs in experiments.items()}
@@ -221,7 +226,7 @@ def run_demo(preset_name: str, output_dir: Path, work_dir: Path, command: str, l
     made = json.loads(made_file.read_text())
     ckpts, reference = models / "checkpoints", models / "checkpoints" / "noise_reference"
     experiments = plan(preset)
-    unique = sorted({r for runs in experiments.values() for r in runs}, key=lambda r: r.name)
+    unique = unique_runs(experiments)
     # The live model: this head at its shipped defaults, on fresh DART demos, with a progress bar.
     live_run = Run("latentfb", 20, 1.0, 0)
     live_root = work_dir / "demo_live"
