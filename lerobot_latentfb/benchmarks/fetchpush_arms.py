@@ -162,9 +162,10 @@ def train_models(models: list[Model], protocol: Protocol, data: dict[str, tuple[
 
 def evaluate_all(arms: list[Arm], scales: tuple[float, ...], root: Path, seed: int, n_episodes: int,
                  reference: Path, expert: bool, seeds: tuple[int, ...], workers: int, desc: str,
-                 launcher: str = "local") -> dict[str, dict[int, dict[str, Any]]]:  # fmt: skip
+                 launcher: str = "local", noise_kind: str = "gauss",
+                 ) -> dict[str, dict[int, dict[str, Any]]]:  # fmt: skip
     """Per arm label: {training seed: robustness result of that model}; plus 'expert' when asked. Cached per
-    (episode seeds, episode count, σ grid): the reference std is the root's clean data, one per root."""
+    (noise kind, episode seeds, episode count, σ grid): the reference std is the root's clean data, one per root."""
     jobs = []
     for arm in arms:
         for s in seeds:
@@ -174,10 +175,11 @@ def evaluate_all(arms: list[Arm], scales: tuple[float, ...], root: Path, seed: i
             jobs.append((arm.label, s, [ckpt], [f"{arm.label}_s{s}"], False))
     if expert:
         jobs.append(("expert", 0, [], [], True))
-    cache = root / "eval" / f"{seed}_{n_episodes}x{'-'.join(map(str, scales))}"
+    kind = "" if noise_kind == "gauss" else f"{noise_kind}_"  # the gauss caches keep the names they had
+    cache = root / "eval" / f"{kind}{seed}_{n_episodes}x{'-'.join(map(str, scales))}"
     env = FetchPushEnvConfig(render_mode=None)
-    calls = [(paths, names, env, scales, seed, n_episodes, reference, cache / f"{label}_s{s}.json", exp)
-             for label, s, paths, names, exp in jobs]  # fmt: skip
+    calls = [(paths, names, env, scales, seed, n_episodes, reference, cache / f"{label}_s{s}.json", exp, None, 0.0,
+              None, noise_kind) for label, s, paths, names, exp in jobs]  # fmt: skip
     results: dict[str, dict[int, dict[str, Any]]] = {}
     for (label, s, *_), result in zip(jobs, run_jobs(robustness, calls, workers, launcher, desc), strict=True):
         results.setdefault(label, {})[s] = result

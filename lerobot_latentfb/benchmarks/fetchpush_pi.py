@@ -1,0 +1,108 @@
+"""`latentfb-bench --benchmark=fetchpush --preset=pi`: LatentFB with the paper's P law (eq. 2) against the latent PI
+controller of the authors' follow-up (`--policy.controller=pi`), on FetchPush, under iid Gaussian sensor noise and
+under a constant sensor bias per episode (the slowly varying disturbance an integral is meant to cancel).
+
+collect clean and DART expert demos → train LatentFB-P and LatentFB-PI at the shipped defaults (HEAD_DEFAULTS),
+the same data, protocol and training seeds, each to its held-out plateau → evaluate both and the scripted expert on
+the same episode seeds and noise draws, for each noise kind → results.json; `reports/pi_report.py` writes the
+seed-level comparison (PI − P) and the figure. Training seeds go in chunks, each trained then evaluated, so a run cut
+short still has complete seeds to report.
+"""
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from lerobot_latentfb.benchmarks.core import EVAL_SEED, save
+from lerobot_latentfb.benchmarks.fetchpush_arms import (
+    Arm,
+    Protocol,
+    collect_both,
+    evaluate_all,
+    open_cache,
+    shipped,
+    train_models,
+    training_summary,
+)  # fmt: skip
+from lerobot_latentfb.configuration_latentfb import LatentFBConfig
+from lerobot_latentfb.provenance import provenance, started
+from lerobot_latentfb.training import Plateau
+
+PI_KEYS = ("integral_window", "integral_limit", "integral_switch")  # the PI arm's controller settings (defaults)
+ARMS = {"LatentFB-P": {}, "LatentFB-PI": {"controller": "pi"}}  # the PI arm: everything else as the P arm
+
+
+@dataclass
+class PIPreset:
+    n_demos: int  # expert episodes attempted per dataset (seeds 0 … n_demos − 1); failures are dropped
+    plateau: Plateau
+    seeds: tuple[int, ...]  # training seeds of both arms
+    scales: dict[str, tuple[float, ...]]  # per noise kind, its σ grid (× the clean demos' per-dimension std)
+    n_episodes: int  # per σ, on EVAL_SEED …, the same for both arms and the expert
+    n_skills: int = 20  # C (the quick benchmark's LatentFB(20))
+    dart_noise: float = 0.3  # DART execution-noise std (the study's coverage finding)
+    val_fraction: float = 0.1  # last episodes held out for the plateau criterion
+    batch_size: int = 256
+    seeds_per_chunk: int = 2  # training seeds trained, then evaluated, together
+    workers: int = 2
+
+    @property
+    def protocol(self) -> Protocol:
+        return Protocol(self.n_demos, self.dart_noise, self.val_fraction, self.batch_size, self.plateau)
+
+
+GRIDS = {"gauss": (0.0, 0.1, 0.2, 0.3), "bias": (0.0, 0.1, 0.2, 0.3)}  # bias 0.2: the issue's target level
+# 500 demos and a 20k-step cap, not the quick protocol's 1000 and 40k: 2 × 8 models, PI's training steps costing
+# about twice P's (each sample encodes its W = 10-frame window), fit one 2-core session only so.
+PI_PLATEAU = Plateau(eval_every=500, patience=4, min_steps=3000, max_steps=20000)
+PRESETS = {
+    "pi": PIPreset(500, PI_PLATEAU, tuple(range(8)), GRIDS, 100),
+    # The pipeline in seconds (tests); one worker: its jobs run in this process.
+    "pi_tiny": PIPreset(8, Plateau(eval_every=5, patience=1, min_steps=5, max_steps=10), (0, 1),
+                        {"gauss": (0.0, 0.3), "bias": (0.0, 0.3)}, 2, n_skills=4, val_fraction=0.25, batch_size=32,
+                        workers=1),
+}  # fmt: skip
+
+
+def arms(preset: PIPreset) -> dict[str, Arm]:
+    return {name: shipped("latentfb", "dart", n_skills=preset.n_skills, **extra) for name, extra in ARMS.items()}
+
+
+def run_pi(preset_name: str, output_dir: Path, work_dir: Path, command: str, preset: PIPreset | None = None,
+           launcher: str = "local") -> dict[str, Any]:  # fmt: skip
+    """Everything but the report; writes and returns results.json."""
+    preset = preset or PRESETS[preset_name]
+    start = started()
+    root = open_cache(work_dir, preset.protocol)
+    data = collect_both(root, preset.protocol)
+    reference = data["clean"][0]  # one noise definition for both arms and every kind: the clean demos' std
+    named = arms(preset)
+    names = {**{arm.label: name for name, arm in named.items()}, "expert": "scripted expert"}
+    outcomes: dict[str, dict[str, dict[str, Any]]] = {kind: {} for kind in preset.scales}  # kind → arm → seed →
+    episode_seeds: dict[str, list[int]] = {}
+    chunks = [preset.seeds[i : i + preset.seeds_per_chunk] for i in range(0, len(preset.seeds), preset.seeds_per_chunk)]
+    for chunk in chunks:
+        models = [a.model.with_seed(s) for s in chunk for a in named.values()]
+        train_models(models, preset.protocol, data, root, preset.workers, f"training seeds {list(chunk)}", launcher)
+        for kind, scales in preset.scales.items():
+            evaluated = evaluate_all(list(named.values()), scales, root, EVAL_SEED, preset.n_episodes, reference,
+                                     chunk == chunks[0], chunk, preset.workers, f"{kind}: seeds {list(chunk)}",
+                                     launcher, kind)  # fmt: skip
+            for label, per_seed in evaluated.items():
+                for seed, result in per_seed.items():
+                    policy = next(iter(result["policies"].values()))
+                    outcomes[kind].setdefault(names[label], {})[str(seed)] = {
+                        k: policy[k] for k in ("success", "auc", "episode_success")
+                    }
+                    episode_seeds.setdefault(kind, result["episode_seeds"])
+    labels = {name: arm.label for name, arm in named.items()}
+    result = {
+        "preset": preset_name, "preset_config": asdict(preset), **provenance(command, start),
+        "n_train_episodes": {k: v[1] for k, v in data.items()}, "eval_seed": EVAL_SEED, "arms": labels,
+        "pi_settings": {k: getattr(LatentFBConfig(), k) for k in PI_KEYS}, "episode_seeds": episode_seeds,
+        "noise_reference": str(reference),
+        "scales": {k: list(v) for k, v in preset.scales.items()}, "outcomes": outcomes,
+        "training": {a.model.with_seed(s).name: training_summary(root / "train" / a.model.with_seed(s).name)
+                     for s in preset.seeds for a in named.values()},
+    }  # fmt: skip
+    return save(result, output_dir)

@@ -1,0 +1,134 @@
+"""RESULTS.md and results.png of the FetchPush P-vs-PI benchmark (`benchmarks/fetchpush_pi.py`), from its
+results.json alone, so `--report_only=true` re-renders it. Every interval is at the training-seed level
+(`paired.compare`)."""
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+import numpy as np
+
+from lerobot_latentfb.benchmarks.core import write_lines
+from lerobot_latentfb.evaluation.paired import compare
+from lerobot_latentfb.provenance import header
+from lerobot_latentfb.reports.intervals import CAPPED, NOTE, detectable, difference, interval, verdict_of
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+P, PI, EXPERT = "LatentFB-P", "LatentFB-PI", "scripted expert"
+KIND_AXIS = {
+    "gauss": "iid Gaussian sensor noise per step, std σ × data std",
+    "bias": "a constant sensor bias per episode: one N(0, (σ × data std)²) offset drawn at its start",
+}
+BIAS_TARGET = (0.2, 0.15)  # issue 18: under a bias of 0.2 × std, PI success ≥ P + 15 points, seed-level CI above 0
+
+
+def arrays(result: dict[str, Any], kind: str) -> dict[str, np.ndarray]:
+    """{arm: success[T, S, E]} of one noise kind, training seeds in order (the expert: T = 1)."""
+    return {arm: np.asarray([seeds[s]["episode_success"] for s in sorted(seeds, key=int)], float)
+            for arm, seeds in result["outcomes"][kind].items()}  # fmt: skip
+
+
+def capped(result: dict[str, Any]) -> list[str]:
+    """The models that stopped at the step cap (not at their plateau)."""
+    return sorted(name for name, t in result["training"].items() if t["plateau_step"] is None)
+
+
+def comparisons(result: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Per noise kind, `paired.compare` of both arms and the expert with P as the reference."""
+    return {kind: compare(arrays(result, kind), result["scales"][kind], P, fixed=[EXPERT])
+            for kind in result["outcomes"]}  # fmt: skip
+
+
+def kind_table(c: dict[str, Any], is_capped: bool) -> list[str]:
+    scales = c["scales"]
+    lines = ["| arm | training seeds | " + " | ".join(f"success σ={s:g} [95% CI]" for s in scales)
+             + " | AUC [95% CI] | AUC seed SD | ΔAUC vs P [95% CI] | detectable | verdict |",
+             "|---" * (len(scales) + 7) + "|"]  # fmt: skip
+    for arm, row in c["arms"].items():
+        cells = [interval(r["mean"], r["low"], r["high"]) for r in row["rows"]]
+        auc = row["auc"]
+        sd = "—" if auc["seed_sd"] is None else f"{100 * auc['seed_sd']:.1f}"
+        cells += [interval(auc["mean"], auc["low"], auc["high"]), sd]
+        d = c["comparisons"].get(arm)
+        cells += ["—", "—", "reference"] if d is None else \
+            [difference(d["auc"]), detectable(d["auc"]), verdict_of(d["auc"], is_capped and arm != EXPERT)]  # fmt: skip
+        seeds = "— (not trained)" if row["fixed"] else str(row["n_training_seeds"])
+        lines.append(f"| {arm} | {seeds} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def targets(result: dict[str, Any], comps: dict[str, dict[str, Any]]) -> list[str]:
+    """Issue 18's FetchPush targets, checked at the training-seed level; no verdict where a model hit the cap."""
+    told = "no verdict (" + CAPPED + ")" if capped(result) else None
+    lines = []
+    level, need = BIAS_TARGET
+    if "bias" in comps and level in comps["bias"]["scales"]:
+        d = comps["bias"]["comparisons"][PI]["success"][comps["bias"]["scales"].index(level)]
+        ok = d["difference"] >= need and d["low"] is not None and d["low"] > 0
+        lines.append(f"- Under a sensor bias of {level:g} × std, PI success ≥ P + {100 * need:.0f} points with the "
+                     f"seed-level CI above 0: {difference(d)} → {told or ('met' if ok else 'NOT met')}")  # fmt: skip
+    if "gauss" in comps:
+        d = comps["gauss"]["comparisons"][PI]["auc"]
+        ok = d["difference"] >= 0 and d["verdict"] != "worse"
+        lines.append(f"- Under Gaussian noise, PI AUC ≥ P AUC (read as: the difference is ≥ 0 and not detectably "
+                     f"negative): {difference(d)} → {told or ('met' if ok else 'NOT met')}")  # fmt: skip
+    return lines
+
+
+def plot(result: dict[str, Any], comps: dict[str, dict[str, Any]], path: Path) -> None:
+    """One panel per noise kind: mean success over training seeds vs σ, with the seed-level 95% band."""
+    fig, axes = plt.subplots(1, len(comps), figsize=(5 * len(comps), 3.8), squeeze=False)
+    for ax, (kind, c) in zip(axes[0], comps.items(), strict=True):
+        for arm, row in c["arms"].items():
+            mean = [100 * r["mean"] for r in row["rows"]]
+            style = {"color": "k", "linestyle": "--"} if row["fixed"] else {}
+            (line,) = ax.plot(c["scales"], mean, marker="o", label=arm, **style)
+            if not row["fixed"] and row["rows"][0]["low"] is not None:
+                ax.fill_between(c["scales"], [100 * r["low"] for r in row["rows"]],
+                                [100 * r["high"] for r in row["rows"]], color=line.get_color(), alpha=0.15)  # fmt: skip
+        ax.set(xlabel=f"σ: {KIND_AXIS.get(kind, kind)}", ylabel="success (%)", title=f"FetchPush, {kind}")
+        ax.xaxis.label.set_fontsize(8)
+        ax.set_ylim(0, 100)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def write_pi_report(result: dict[str, Any], output_dir: Path) -> Path:
+    p, comps = result["preset_config"], comparisons(result)
+    n_train = result["n_train_episodes"]
+    cap = capped(result)
+    steps = [t["steps"] for t in result["training"].values()]
+    lines = [
+        "# FetchPush: LatentFB with the P law (eq. 2) vs the latent PI controller",
+        "",
+        *header(result),
+        f"- data: {n_train['dart']} DART demos kept of {p['n_demos']} (execution noise {p['dart_noise']}, clean "
+        f"actions recorded; seeds 0…), the last {p['val_fraction']:.0%} held out for the plateau; the noise std is σ ×"
+        f" the per-dimension std of the clean demos ({n_train['clean']} kept), for both arms, the expert and every "
+        "kind",
+        f"- arms: LatentFB at its shipped defaults (`HEAD_DEFAULTS`), C = {p['n_skills']}; PI differs only in "
+        f"`controller=pi` ({result['pi_settings']}); the same data, training seeds {list(p['seeds'])} and protocol",
+        f"- training: `training.train_in_memory`, batch {p['batch_size']}, to the held-out plateau (`training.Plateau`"
+        f" {p['plateau']}): {len(steps) - len(cap)} of {len(steps)} models reached it (steps {min(steps)}–"
+        f"{max(steps)}, mean {np.mean(steps):.0f})",
+        f"- evaluation: {p['n_episodes']} episodes per σ on seeds {result['eval_seed']}…, the same episodes and noise "
+        "draws for every arm (salted per-episode streams); the scripted expert's row is the reference, not a ceiling",
+        "",
+    ]
+    if cap:
+        lines += [f"> **{len(cap)} models stopped at the step cap** ({', '.join(cap)}): a comparison with them "
+                  "gets no verdict.", ""]  # fmt: skip
+    lines += ["## Targets (issue 18)", "", *targets(result, comps), ""]
+    for kind, c in comps.items():
+        lines += [f"## {kind}: {KIND_AXIS.get(kind, kind)}", "", *kind_table(c, bool(cap)), ""]
+        if kind == "bias":
+            rows = c["comparisons"][PI]["success"]
+            lines += ["PI − P success per σ: " + ", ".join(f"σ={r['scale']:g}: {difference(r)} ({r['verdict']})"
+                                                          for r in rows), ""]  # fmt: skip
+    lines += [NOTE, "", "![success vs σ per noise kind](results.png)"]
+    plot(result, comps, output_dir / "results.png")
+    return write_lines(lines, output_dir / "RESULTS.md")
