@@ -37,6 +37,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 # loss weights of the time), and Algorithm 1's deterministic execution for both heads, so that at σ = 0 all
 # episodes of a letter coincide.
 POLICIES = {"MDN": ("mdn", DETERMINISTIC), "LatentFB": ("latentfb", {**EARLIER_LATENTFB, **DETERMINISTIC})}
+# The latent PI controller (issue 18) and its matched P arm: the PI integral's window replaces the LSTM history
+# (`controller=pi` needs n_obs_steps = 1), so both read one frame, and differ only in the controller.
+PI_POLICIES = {
+    f"LatentFB-{c.upper()} (1 frame)": ("latentfb", {**EARLIER_LATENTFB, **DETERMINISTIC, "n_obs_steps": 1,
+                                                     "controller": c}) for c in ("p", "pi")
+}  # fmt: skip
+P1, PI1 = PI_POLICIES
 # n_obs_steps 4: the paper encodes the writing history with an LSTM (both heads share the encoder).
 MODEL = {
     "n_skills": 10, "latent_dim": 8, "hidden_dims": (128, 128), "n_obs_steps": 4, "optimizer_lr": 1e-3, "device": "cpu"
@@ -72,8 +79,8 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
     data = work / "data"
     letters.write_letters_dataset(data, REPO_ID, preset.letters, preset.n_per_letter, seed=0, progress=False)
     jobs = [TrainJob(head, {**MODEL, **extra}, REPO_ID, data, work / name, 0, preset.batch_size, preset.steps)
-            for name, (head, extra) in POLICIES.items()]  # fmt: skip
-    paths = dict(zip(POLICIES, train_all(jobs, preset.workers, launcher), strict=True))
+            for name, (head, extra) in {**POLICIES, **PI_POLICIES}.items()]  # fmt: skip
+    paths = dict(zip({**POLICIES, **PI_POLICIES}, train_all(jobs, preset.workers, launcher), strict=True))
     results = {
         letter: evaluate_latent_frechet(
             list(paths.values()),
@@ -128,6 +135,8 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
     ]
     results = result["results"]
     lines += tables(results, result["skills"]) + comparison(results)
+    if PI1 in next(iter(results.values()))["policies"]:  # results.json files from before the PI arms have none
+        lines += pi_lines(results, p["n_episodes"])
     lines += ["![relative latent Fréchet per time step](results.png)", ""]
     plot(results, output_dir / "results.png")
     path = output_dir / "RESULTS.md"
@@ -248,6 +257,38 @@ def comparison(results: dict[str, dict]) -> list[str]:
         "deterministic rollouts coincide, so the rollout covariance there is zero.",
         "",
     ]
+
+
+def pi_lines(results: dict[str, dict], n_episodes: int) -> list[str]:
+    """Issue 18's writing target: PI's last-step relative latent Fréchet ≤ P's, under the largest observation and
+    the largest plant noise (mean over letters, and per letter), both read one frame."""
+
+    def last(r: dict[str, Any], sweep: str) -> float:
+        return r[sweep]["frechet_final"][-1] / r["demo_latent_variance"]
+
+    o, p = OBS_SCALES[-1], PLANT_SCALES[-1]
+    lines = ["## The latent PI controller vs the P law (issue 18)", "",
+             "Both LatentFB, one frame per step (no LSTM: `controller=pi` takes its window from the integral), "
+             "otherwise as LatentFB above. Last-step latent Fréchet ÷ tr Σ_demo (the follow-up's claim: PI keeps the "
+             "deployment trajectory closer to the training trajectory).", "",
+             f"| letter | success σ=0 P / PI | final displ. σ=0 P / PI | last-step Fréchet obs σ={o:g} P / PI | "
+             f"last-step Fréchet plant σ={p:g} P / PI |", "|---|---|---|---|---|"]  # fmt: skip
+    for letter, result in results.items():
+        a, b = result["policies"][P1], result["policies"][PI1]
+        lines.append(f"| {letter} | {100 * a['observation']['success'][0]:.0f}% / "
+                     f"{100 * b['observation']['success'][0]:.0f}% | {a['observation']['final_displacement'][0]:.4f}"
+                     f" / {b['observation']['final_displacement'][0]:.4f} | {last(a, 'observation'):.3g} / "
+                     f"{last(b, 'observation'):.3g} | {last(a, 'plant'):.3g} / {last(b, 'plant'):.3g} |")  # fmt: skip
+    lines.append("")
+    for sweep, sigma in (("observation", o), ("plant", p)):
+        mp = float(np.mean([last(r["policies"][P1], sweep) for r in results.values()]))
+        mpi = float(np.mean([last(r["policies"][PI1], sweep) for r in results.values()]))
+        wins = sum(last(r["policies"][PI1], sweep) <= last(r["policies"][P1], sweep) for r in results.values())
+        lines.append(f"- target, {sweep} noise σ={sigma:g}: PI's last-step relative latent Fréchet ≤ P's (mean over "
+                     f"letters): {mpi:.3f} vs {mp:.3f} → {'met' if mpi <= mp else 'NOT met'} (PI ≤ P on {wins}/"
+                     f"{len(results)} letters)")  # fmt: skip
+    return [*lines, f"- one training seed per arm and {n_episodes} episodes per letter and σ: a difference between two "
+            "single models is anecdotal, not a seed-level verdict", ""]  # fmt: skip
 
 
 def plot(results: dict[str, dict], path: Path) -> None:
