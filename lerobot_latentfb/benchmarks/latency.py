@@ -104,8 +104,13 @@ def elbo_estimate_spread(policy: LatentFBPolicy, batch: dict, draws: int = 100) 
     return rows
 
 
-def latentfb_policy(head: str) -> LatentFBPolicy:
-    return LatentFBPolicy(LatentFBConfig(head=head, device="cpu", input_features=INPUTS, output_features=OUTPUTS))
+def latentfb_policy(head: str, controller: str = "p") -> LatentFBPolicy:
+    config = LatentFBConfig(head=head, controller=controller, device="cpu", input_features=INPUTS,
+                            output_features=OUTPUTS)  # fmt: skip
+    return LatentFBPolicy(config)
+
+
+PI_ROW = "latentfb head=latentfb controller=pi"  # the latent PI controller: its integral's window rolls every call
 
 
 def camera_latency(calls: int, record, act_calls: int, model_calls: int) -> list[str]:
@@ -165,6 +170,8 @@ def measure(preset: Preset) -> dict[str, Any]:
     for head in tqdm(HEADS, desc="latentfb heads"):
         policy = latentfb_policy(head).eval()
         record(f"latentfb head={head}", "select_action", lambda p=policy: p.select_action(obs))
+    pi = latentfb_policy("latentfb", "pi").eval()
+    record(PI_ROW, "select_action", lambda: pi.select_action(obs))
     policy = latentfb_policy("latentfb").eval()
     model = policy.model
     state = model.backbone.observation_vector(obs)
@@ -188,10 +195,13 @@ def measure(preset: Preset) -> dict[str, Any]:
     camera_rows = camera_latency(preset.calls // 4, record, preset.act_camera_calls, preset.model_calls)
 
     train_rows = {}
-    for head in tqdm(HEADS, desc="training steps"):
-        policy = latentfb_policy(head).train()
+    for head in tqdm([*HEADS, PI_ROW], desc="training steps"):
+        policy = (latentfb_policy("latentfb", "pi") if head == PI_ROW else latentfb_policy(head)).train()
         optimizer = torch.optim.Adam(policy.parameters(), lr=1e-4)
         batch = {**observation(256), "action": torch.randn(256, 3)}
+        if head == PI_ROW:  # a training sample is the integral's window of W frames (LeRobot delta timestamps)
+            window = policy.config.integral_window
+            batch.update({k: v.unsqueeze(1).expand(-1, window, -1) for k, v in observation(256).items()})
 
         def step(p=policy, o=optimizer, b=batch) -> None:
             loss, _ = p.forward(b)
@@ -252,6 +262,7 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
         f"- latentfb training step ≤ 2× an mdn_fb step at the shipped defaults: {sps_fb / sps_lfb:.2f}× → "
         f"{'met' if sps_fb <= 2 * sps_lfb else 'NOT met'}",
         f"- latentfb p50 ≤ 0.2 ms: {fb:.3f} ms → {'met' if fb <= 0.2 else 'NOT met'}",
+        *pi_target(p99),
         f"- latentfb p50 ≤ 2× bare encoder forward ({bare:.3f} ms): ratio {fb / bare:.2f} → "
         f"{'met' if fb <= 2 * bare else 'NOT met'}",
         *[
@@ -263,6 +274,14 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
         f"p50): {diff_mean / fb:.0f}× → {'met' if diff_mean >= 10 * fb else 'NOT met'}",
     ]
     return write_lines(lines, output_dir / "latency.md")
+
+
+def pi_target(p99: dict[tuple[str, str], float]) -> list[str]:
+    """Issue 18: select_action p99 ≤ 0.5 ms with the PI controller (latency.json files from before it: no row)."""
+    if (PI_ROW, "select_action") not in p99:
+        return []
+    v = p99[(PI_ROW, "select_action")]
+    return [f"- latentfb controller=pi select_action p99 ≤ 0.5 ms: {v:.3f} ms → {'met' if v <= 0.5 else 'NOT met'}"]
 
 
 BENCHMARK = Benchmark(
