@@ -21,6 +21,7 @@ BENCHMARKS: dict[str, str] = {  # name → what it measures; the module is lerob
     "latency": "select_action latency and training throughput per head, vs ACT and Diffusion",
     "soak": "every head 10k steps on FetchPush and adversarial data: non-finite values, magnitudes",
     "lasa": "LASA human handwriting demos: every head, observation and plant noise, perturbed starts",
+    "segmentation": "known switching systems: inferred skills and goals against the truth (ARI, NMI, goals)",
 }
 
 
