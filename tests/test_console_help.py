@@ -1,6 +1,8 @@
-"""Every console script answers `--help` (a `%` in a field comment once crashed argparse's help formatter)."""
+"""Every console script is installed and answers `--help` (a `%` in a field comment once crashed argparse's help
+formatter). In this process: each script's entry function with `sys.argv` set as its console wrapper sets it, so the
+suite pays the torch and LeRobot imports once, not once per script."""
 
-import subprocess
+import importlib
 import sys
 import tomllib
 from pathlib import Path
@@ -8,23 +10,17 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).parents[1]
-SCRIPTS = sorted(tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"])
+SCRIPTS = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
 
 
-@pytest.fixture(scope="module")
-def helps() -> dict[str, subprocess.CompletedProcess]:
-    """`<script> --help` of every script, started together (each spends seconds importing torch and LeRobot)."""
-    procs = {name: subprocess.Popen([str(Path(sys.executable).with_name(name)), "--help"], stdout=subprocess.PIPE,
-                                    stderr=subprocess.PIPE, text=True) for name in SCRIPTS}  # fmt: skip
-    done = {}
-    for name, p in procs.items():
-        out, err = p.communicate(timeout=300)  # reads both pipes while waiting: a full pipe cannot block the child
-        done[name] = subprocess.CompletedProcess(p.args, p.returncode, out, err)
-    return done
-
-
-@pytest.mark.parametrize("name", SCRIPTS)
-def test_help_exits_zero_without_a_traceback(helps, name):
-    result = helps[name]
-    assert result.returncode == 0 and "Traceback" not in result.stdout + result.stderr, result.stderr[-3000:]
-    assert "usage" in result.stdout.lower(), result.stdout[-2000:]
+@pytest.mark.parametrize("name", sorted(SCRIPTS))
+def test_help_exits_zero_without_a_traceback(name, monkeypatch, capsys):
+    assert Path(sys.executable).with_name(name).is_file(), f"{name} is not installed: pip install -e ."
+    module, function = SCRIPTS[name].split(":")
+    entry = getattr(importlib.import_module(module), function)
+    monkeypatch.setattr(sys, "argv", [name, "--help"])
+    with pytest.raises(SystemExit) as exit_:
+        entry()
+    out = capsys.readouterr()
+    assert exit_.value.code in (0, None), out.err[-3000:]
+    assert "usage" in out.out.lower() and "Traceback" not in out.out + out.err, out.out[-2000:] + out.err[-2000:]

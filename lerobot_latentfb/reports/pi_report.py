@@ -8,7 +8,6 @@ from typing import Any
 import matplotlib
 import numpy as np
 
-from lerobot_latentfb.benchmarks.core import write_lines
 from lerobot_latentfb.evaluation.paired import compare
 from lerobot_latentfb.provenance import header
 from lerobot_latentfb.reports.intervals import CAPPED, NOTE, detectable, difference, interval, verdict_of
@@ -131,4 +130,6 @@ def write_pi_report(result: dict[str, Any], output_dir: Path) -> Path:
                                                           for r in rows), ""]  # fmt: skip
     lines += [NOTE, "", "![success vs σ per noise kind](results.png)"]
     plot(result, comps, output_dir / "results.png")
-    return write_lines(lines, output_dir / "RESULTS.md")
+    path = output_dir / "RESULTS.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
