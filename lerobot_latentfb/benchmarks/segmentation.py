@@ -70,10 +70,13 @@ def member(n_skills: int, action_noise: float, observed: str) -> SystemSpec:
     return next(s for s in family("default") if (s.n_skills, s.action_noise, s.observed) == key)
 
 
-# Every axis of the issue's family, each level twice: C 2, 3, 4, 6 with D 2, 3, 5, 8; action noise 0.01 and 0.1;
-# observed state and the nonlinear map. The c2_d2 member is the issue's 2-skill system and the figure's.
-DEFAULT_MEMBERS = (member(2, 0.01, "state"), member(3, 0.1, "nonlinear"), member(4, 0.01, "nonlinear"),
-                   member(6, 0.1, "state"))  # fmt: skip
+# Every axis of the issue's family at two levels, each level twice: C 2, 3, 4, 6 with D 2, 3, 5, 8; action noise 0.01
+# (c2, c6) and 0.1 (c3, c4); observed state (c2, c4) and the nonlinear map (c3, c6). The c2_d2 member is the issue's
+# 2-skill system and the figure's. Not c6_d8 at noise 0.1: in a calibration run (seed 0, this preset's plateau) every
+# head's held-out action error stayed at ≈ 0.9 of the action variance (the noise is as large as the feedback signal
+# in 8-D), so no head could segment it and it would take a quarter of the 20-minute budget to say so.
+DEFAULT_MEMBERS = (member(2, 0.01, "state"), member(3, 0.1, "nonlinear"), member(4, 0.1, "state"),
+                   member(6, 0.01, "nonlinear"))  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -82,7 +85,13 @@ class Preset:
     n_train: int = 40  # episodes 0 … n_train − 1 of every member train, the others are held out
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)  # training seeds per head and member (issue: ≥ 5)
     n_skills: int = 8  # every head's C: more than the largest true C (6), so each head must find the count itself
-    plateau: Plateau = Plateau(eval_every=250, patience=4, min_steps=1000, max_steps=6000, rel_tol=0.05)  # see below
+    # Sized for ≤ 20 min on 2 cores (issue 21). Calibration, seed 0 of each head on 4 members, cores shared with
+    # another benchmark (≈ 25–45 steps/s a process, ~half a free core): held-out evaluations every 250 steps; with
+    # Plateau's rel_tol 0.01 LatentFB's loss still improved by > 1% of its best every 1000 steps at 6000 steps, so
+    # 0.05; patience 4 stopped the 12 models after 36750 steps in all, patience 3 after 29250 (c2: LatentFB 3250,
+    # MDN 2000; c6 nonlinear: 4250–4750; noise-0.1 members 1250–2500), none at the cap: 3. 60 models at ≈ 90 steps/s on
+    # a free core, plus ≈ 3.5 s of scoring each, is ≈ 18 min.
+    plateau: Plateau = Plateau(eval_every=250, patience=3, min_steps=1000, max_steps=6000, rel_tol=0.05)
     batch_size: int = 256  # the batch HEAD_DEFAULTS were tuned at
     closed_loop_episodes: int = 10  # per model, on episode seeds EVAL_SEED …, the same for every model of a member
     workers: int = 2  # parallel processes (one torch thread each)
@@ -118,8 +127,8 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
                                                 episodes=split[name]["train"], plateau=preset.plateau,
                                                 val_root=roots[name], val_episodes=split[name]["held_out"])
             for name in members for head in HEADS for seed in preset.seeds}  # fmt: skip
-    reused = {"trained": [f"{m}/{r}" for (m, r), job in jobs.items() if reusable(job)], "evaluated": []}
-    reused["evaluated"] = [f"{m}/{r}" for (m, r), job in jobs.items() if (job.out / SCORES_FILE).is_file()]
+    kept = [(f"{m}/{r}", job) for (m, r), job in jobs.items() if reusable(job)]  # a retrained model loses its scores
+    reused = {"trained": [n for n, _ in kept], "evaluated": [n for n, job in kept if (job.out / SCORES_FILE).is_file()]}
     ckpts = train_all(list(jobs.values()), preset.workers, launcher, "training")
     score_jobs = [(ckpt, roots[m], split[m]["held_out"], preset.closed_loop_episodes, m == figure_member(preset)
                    and r in FIGURE_RUNS) for (m, r), ckpt in zip(jobs, ckpts, strict=True)]  # fmt: skip
