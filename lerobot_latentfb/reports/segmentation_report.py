@@ -27,6 +27,21 @@ TWO_SKILL_ARI = 0.9  # issue 21: LatentFB's posterior ARI on the 2-skill system
 GOAL_ERROR = 0.10  # issue 21: goal recovery error ≤ 10% of the goals' spread
 SKILL_GAP = 1  # issue 21: skills used within ±1 of the truth on every member
 Metric = Callable[[dict[str, Any]], float]
+CHOICES = [
+    "- The held-out demos pick each model's stopping step and kept weights (by the held-out action error, never a "
+    "segmentation score) and are also the demos the posterior is scored on, as in the LASA benchmark; the normaliser "
+    "stats are LeRobot's over all of a member's episodes (per-dimension mean and std, no labels).",
+    "- ARI, NMI and skills used pool every held-out frame of a member (closed loop: every step of its rollouts); a "
+    "model is one value, and the training seed is the unit of every interval.",
+    "- Goals: only the goals of skills the posterior uses (≥ the skills-used share of the held-out frames) are "
+    "candidates, since an unused skill's goal is never pulled toward a state. Observation space, not state space: "
+    "for a nonlinear member the true goals are pushed through its known observation map rather than the decoded "
+    "goals through an inverse it does not have; the spread is the true goals' in that space.",
+    "- The issue's 2-skill system is the family's C = 2 member(s) here (`datasets/switching_system.py` writes no "
+    "sidecar, so it cannot run in the closed loop).",
+    "- Closed-loop truth: LeRobot's rollout returns no `info`, so each step's true skill is the env's `info` of a "
+    "replay of the recorded actions from the same reset seed (the plant is deterministic).",
+]
 
 
 def head_of(run: str) -> str:
@@ -210,6 +225,10 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
         *training_lines(result, members),
         "",
         "![held-out trajectories coloured by true and by inferred skill](segmentation.png)",
+        "",
+        "## Choices and shortfalls",
+        "",
+        *CHOICES,
         "",
     ]
     plot(result, output_dir / "segmentation.png")
