@@ -34,25 +34,30 @@ def windowed(columns: dict, episode_index: np.ndarray, n_steps: int, take: Calla
     return out
 
 
+def numpy_columns(dataset: LeRobotDataset, keys: list[str]) -> dict[str, np.ndarray]:
+    """The non-image `keys` columns, in the dataset's row order, in one read of its Arrow table (a column read in
+    torch format converts row by row: seconds for a few thousand frames)."""
+    return dataset.hf_dataset.with_format("numpy", columns=keys)[:]
+
+
 def frame_order(dataset: LeRobotDataset) -> tuple[np.ndarray, np.ndarray]:
     """(order, episode index per row): the permutation that sorts the frames by (episode, frame)."""
-    episode_index = np.asarray(dataset.hf_dataset["episode_index"])
-    return np.lexsort((np.asarray(dataset.hf_dataset["frame_index"]), episode_index)), episode_index
+    index = numpy_columns(dataset, ["episode_index", "frame_index"])
+    return np.lexsort((index["frame_index"], index["episode_index"])), index["episode_index"]
 
 
 def frame_columns(dataset: LeRobotDataset, keys: list[str]) -> dict[str, torch.Tensor]:
     """The `keys` columns of every frame in (episode, frame) order, float: images decoded to (C, H, W) in [0, 1] as
     policies get them. Video features are refused (they are decoded per batch by lerobot-train, not held here)."""
-    columns = dataset.hf_dataset.with_format("torch")
     order = frame_order(dataset)[0]
     videos = [k for k in keys if dataset.meta.features[k]["dtype"] == "video"]
     if videos:
         raise LatentFBError(videos[0], "state or image features (frames held in memory)", "a video feature",
                             "train on this dataset with lerobot-train, which decodes videos per batch")  # fmt: skip
-    images = {k for k in keys if dataset.meta.features[k]["dtype"] == "image"}
-
-    def column(key: str) -> torch.Tensor:  # the torch format decodes images to uint8 (C, H, W); policies get [0, 1]
-        values = torch.stack(list(columns[key]))[order]
-        return values.float() / 255 if key in images else values.float()
-
-    return {k: column(k) for k in keys}
+    images = [k for k in keys if dataset.meta.features[k]["dtype"] == "image"]
+    vectors = numpy_columns(dataset, [k for k in keys if k not in images])
+    out = {k: torch.from_numpy(np.asarray(v)[order]).float() for k, v in vectors.items()}
+    if images:  # the torch format decodes images to uint8 (C, H, W); policies get [0, 1]
+        columns = dataset.hf_dataset.with_format("torch")
+        out |= {k: torch.stack(list(columns[k]))[order].float() / 255 for k in images}
+    return {k: out[k] for k in keys}

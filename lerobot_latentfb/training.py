@@ -14,7 +14,6 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-import numpy as np
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.utils.feature_utils import dataset_to_policy_features
@@ -22,7 +21,7 @@ from tqdm import tqdm
 
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.errors import LatentFBError
-from lerobot_latentfb.frames import frame_columns, frame_order, windowed
+from lerobot_latentfb.frames import frame_columns, frame_order, numpy_columns, windowed
 from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
 from lerobot_latentfb.processor_latentfb import make_latentfb_pre_post_processors
 
@@ -37,7 +36,7 @@ def normalised_frames(dataset: LeRobotDataset, preprocess, n_obs_steps: int = 1)
     frames = {k: normalised[k] for k in keys}  # the pipeline also adds non-tensor bookkeeping entries
     if dataset.meta.tasks is not None:  # each frame's task string, for task conditioning (unused otherwise)
         names = dataset.meta.tasks.sort_values("task_index").index.to_numpy()
-        frames["task"] = names[np.asarray(dataset.hf_dataset["task_index"])[order]]
+        frames["task"] = names[numpy_columns(dataset, ["task_index"])["task_index"][order]]
     if n_obs_steps > 1:
         frames = windowed(frames, episode_index[order], n_obs_steps, lambda v, i: v[torch.from_numpy(i)])
         frames = {k: torch.from_numpy(v) if k.endswith("_is_pad") else v for k, v in frames.items()}

@@ -26,7 +26,6 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-from lerobot.configs import PreTrainedConfig
 from lerobot.envs import close_envs, make_env, make_env_pre_post_processors
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION
@@ -36,7 +35,7 @@ from tqdm import tqdm
 from lerobot_latentfb.envs.pen import FINAL_WINDOW
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.latents import EpisodeLatents, encode_episodes, load_dataset
-from lerobot_latentfb.evaluation.loading import LoadedPolicy, check_skill_head, load_policy
+from lerobot_latentfb.evaluation.loading import LoadedPolicy, check_skill_head, config_of, load_policy
 from lerobot_latentfb.evaluation.noise import (
     ActionNoiseStep,
     ObservationNoiseStep,
@@ -241,7 +240,7 @@ def evaluate_latent_frechet(
         for name, path in zip(names, policy_paths, strict=True)
     ]
     for name, ckpt, *_ in prepared:
-        check_skill_head(PreTrainedConfig.from_pretrained(ckpt), f"policy {name!r}")  # z_t per step: skill heads
+        check_skill_head(config_of(ckpt), f"policy {name!r}")  # z_t per step: skill heads
     dataset = load_dataset(dataset_repo_id, dataset_root, None)
 
     episode_seeds = [seed + i for i in range(n_episodes)]
@@ -302,7 +301,7 @@ def rollout_episodes(
     name = default_name(path)
     check_inputs([name], [path], [0.0], n_episodes, batch_size)
     _, ckpt, _, _ = prepare_checkpoint(name, path, env_cfg, None, 0.0)
-    check_skill_head(PreTrainedConfig.from_pretrained(ckpt), f"policy {name!r}")  # z_t per step: skill heads
+    check_skill_head(config_of(ckpt), f"policy {name!r}")  # z_t per step: skill heads
     stats = load_normalizer_stats(ckpt)[ACTION]
     n_envs = min(batch_size, n_episodes)
     envs = make_env(env_cfg, n_envs=n_envs, use_async_envs=False)

@@ -16,7 +16,7 @@ from tqdm import tqdm
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.loading import LoadedPolicy
-from lerobot_latentfb.frames import frame_columns, frame_order, windowed
+from lerobot_latentfb.frames import frame_columns, frame_order, numpy_columns, windowed
 
 SOURCES = ("posterior", "prior")
 
@@ -79,7 +79,7 @@ def encode_episodes(
     keys = [*config.state_keys, *config.image_keys, ACTION]
     columns = {key: value.numpy() for key, value in frame_columns(dataset, keys).items()}
     order, episode_index = frame_order(dataset)
-    episode_index, task_index = episode_index[order], np.asarray(dataset.hf_dataset["task_index"])[order]
+    episode_index, task_index = episode_index[order], numpy_columns(dataset, ["task_index"])["task_index"][order]
     tasks = {int(i): str(t) for t, i in zip(dataset.meta.tasks.index, dataset.meta.tasks["task_index"], strict=True)}
 
     inputs = columns

@@ -3,6 +3,7 @@ lerobot-eval does, checked against its own saved normaliser stats and against th
 or, for the dataset analyses, against being a skill head."""
 
 import contextlib
+import copy
 import io
 import json
 from dataclasses import dataclass
@@ -26,6 +27,20 @@ LAST_CHECKPOINT = Path("checkpoints/last/pretrained_model")
 PREPROCESSOR_FILE, POSTPROCESSOR_FILE = "policy_preprocessor.json", "policy_postprocessor.json"
 # LeRobot's (un)normaliser step of each saved processor (processor/normalize_processor.py), by registry name
 NORMALIZER_STEPS = {PREPROCESSOR_FILE: "normalizer_processor", POSTPROCESSOR_FILE: "unnormalizer_processor"}
+
+
+_CONFIGS: dict[tuple[str, int], PreTrainedConfig] = {}  # config_of's cache: (config.json path, its mtime) → config
+
+
+def config_of(path: str | Path) -> PreTrainedConfig:
+    """`PreTrainedConfig.from_pretrained(path)` (a checkpoint folder), read once per process and file version: draccus
+    builds a help string for every field on each read (~0.3 s for latentfb's config), and a sweep reads the same
+    checkpoint once per arm. A copy each call, so a caller's edits (device, pretrained_path) stay its own."""
+    config_file = Path(path) / CONFIG_FILE
+    key = (str(config_file.resolve()), config_file.stat().st_mtime_ns)
+    if key not in _CONFIGS:
+        _CONFIGS[key] = PreTrainedConfig.from_pretrained(path)
+    return copy.deepcopy(_CONFIGS[key])
 
 
 @dataclass
@@ -162,7 +177,7 @@ def load_policy(
     """
     flag = "policy.path" if env_cfg is None else "policy_paths"
     path = resolve_checkpoint(path, flag)
-    cfg = PreTrainedConfig.from_pretrained(path)
+    cfg = config_of(path)
     cfg.pretrained_path = path
     if device is not None:
         cfg.device = device

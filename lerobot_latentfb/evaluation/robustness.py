@@ -39,6 +39,7 @@ from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.loading import (
     check_features,
     check_normalizer_stats,
+    config_of,
     load_policy,
     resolve_checkpoint,
     state_keys,
@@ -130,7 +131,7 @@ def prepare_checkpoint(
     """Check one checkpoint against the env and its own normaliser stats, and read its noise stds from
     `reference` (default: its own normaliser stats), without loading its weights."""
     ckpt = resolve_checkpoint(path)
-    cfg = PreTrainedConfig.from_pretrained(ckpt)
+    cfg = config_of(ckpt)
     check_features(name, cfg, env_cfg)
     check_normalizer_stats(name, ckpt)
     ref = reference or ReferenceStats(str(ckpt), "checkpoint", load_normalizer_stats(ckpt))
