@@ -27,7 +27,7 @@ install: $(BIN)/.installed
 # The same checks as `make lint`, then the suite: the two cannot drift apart. Two worker processes, one per core
 # (the tests are one-thread torch and subprocesses); a file's tests stay in one worker, sharing its fixtures.
 test: lint
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile --durations=15
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile --durations=40
 
 test-fast: install
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile -m "not slow"

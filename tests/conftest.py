@@ -1,9 +1,12 @@
 """Shared fixtures: small policy configs and a tiny dataset of a known switching system."""
 
+import importlib
 import json
 import os
 import subprocess
 import sys
+import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -53,6 +56,42 @@ def lerobot_eval(ckpt: Path, output_dir: Path, *flags: str, timeout: int = 600) 
     result = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout)
     assert result.returncode == 0, result.stderr[-3000:]
     return json.loads((output_dir / "eval_info.json").read_text())
+
+
+SCRIPTS = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())["project"]["scripts"]
+
+
+@dataclass
+class CommandResult:
+    code: int | str | None  # the exit code, or the message `sys.exit` got (None: the command returned)
+    stdout: str
+    stderr: str  # with the exit message appended, as a fresh process would print it
+
+    @property
+    def failed(self) -> bool:
+        return self.code not in (0, None)
+
+
+@pytest.fixture
+def command(monkeypatch, capsys):
+    """`command(name, *args)`: a latentfb-* console script run in THIS process, through the entry function its
+    console wrapper calls with `sys.argv` as the wrapper sets it: the same parsing, error guard and exit message as
+    the installed command, without a second torch + LeRobot import (~10 s a call on 2 cores). An exception the
+    command does not turn into an exit propagates, so a traceback a user would see fails the test."""
+
+    def run(name: str, *args: str) -> CommandResult:
+        module, function = SCRIPTS[name].split(":")
+        monkeypatch.setattr(sys, "argv", [name, *args])
+        capsys.readouterr()
+        try:
+            getattr(importlib.import_module(module), function)()
+            code = None
+        except SystemExit as exit_:
+            code = exit_.code
+        out = capsys.readouterr()
+        return CommandResult(code, out.out, out.err + (f"{code}\n" if isinstance(code, str) else ""))
+
+    return run
 
 
 def small_policy(head: str = "latentfb", **overrides) -> LatentFBPolicy:

@@ -37,7 +37,8 @@ def test_latency_tiny_through_the_command_and_report_only(tmp_path, capsys):
     policies = {r["policy"] for r in result["rows"]}
     assert {f"latentfb head={h}" for h in latency_bench.HEADS} | {latency_bench.PI_ROW} <= policies
     assert {"Diffusion (LeRobot defaults)", "ACT (LeRobot defaults)", *result["camera_rows"]} <= policies
-    assert len(result["camera_rows"]) == 3 and set(result["training_steps_per_s"]) == {*latency_bench.HEADS, latency_bench.PI_ROW}
+    assert len(result["camera_rows"]) == 3
+    assert set(result["training_steps_per_s"]) == {*latency_bench.HEADS, latency_bench.PI_ROW}
     md = (tmp_path / "latency.md").read_text()
     assert md.count("- command: `") == 1 and "camera select_action p99 ≤ 10 ms, latentfb 96² camera" in md
     assert "- latentfb controller=pi select_action p99 ≤ 0.5 ms: " in md

@@ -83,7 +83,7 @@ def test_tiny_benchmark_writes_results_tables_and_plots(tmp_path):
 
 TINY_DEMO = bench.Preset(
     n_demos=6, skills_grid=(), fractions=(), seeds=(0,), noise_scales=(0.0, 0.3), n_eval_episodes=2,
-    experiments=("demo",), val_fraction=0.25, batch_size=32, export_checkpoints=True,
+    experiments=("demo",), val_fraction=0.25, batch_size=32, export_checkpoints=True, workers=1,
     plateau=Plateau(eval_every=10, patience=1, min_steps=10, max_steps=20),
 )  # fmt: skip
 

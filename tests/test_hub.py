@@ -20,6 +20,7 @@ from lerobot_latentfb.evaluation.robustness import evaluate_robustness
 from lerobot_latentfb.hub import model_card
 from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
 from lerobot_latentfb.reports.robustness_report import write_report
+from lerobot_latentfb.scripts.collect import main as collect_main
 from lerobot_latentfb.scripts.push import main as push_main
 
 BIN = Path(sys.executable).parent
@@ -112,8 +113,7 @@ def test_lerobot_train_push_round_trip(hub, monkeypatch, tmp_path):
     from lerobot.scripts import lerobot_train
 
     data = tmp_path / "fetch_push"
-    collect = [str(BIN / "latentfb-collect"), "--n_episodes=2", f"--root={data}", "--progress=false"]
-    assert subprocess.run(collect, env=ENV, capture_output=True, timeout=300).returncode == 0
+    collect_main(["--n_episodes=2", f"--root={data}", "--progress=false"])
     argv = ["lerobot-train", "--policy.type=latentfb", "--policy.device=cpu", "--policy.n_skills=3",
             "--policy.push_to_hub=true", "--policy.repo_id=me/latentfb-fetchpush", "--dataset.repo_id=local/fetch_push",
             f"--dataset.root={data}", f"--output_dir={tmp_path / 'run'}", "--steps=3", "--batch_size=8",
@@ -146,6 +146,9 @@ def test_latentfb_push_uploads_a_checkpoint_with_its_robustness(hub, tmp_path):
     assert hub["create_repo"] == [{"repo_id": "me/mdn", "private": True, "exist_ok": True}]
     pushed = hub["root"] / "me/mdn"
     assert (pushed / "robustness.png").is_file() and row in (pushed / "README.md").read_text()
-    assert lerobot_eval(pushed, tmp_path / "eval")["overall"]["n_episodes"] == 1
+    # the pushed folder is a checkpoint (lerobot-eval on a pushed repo: test_lerobot_train_push_round_trip)
+    policy = LatentFBPolicy.from_pretrained(pushed)
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(pushed))
+    assert torch.isfinite(post(policy.select_action(pre({"observation.state": torch.zeros(28)})))).all()
     with pytest.raises(SystemExit, match="repo_id.*<user>/<name>"):
         push_main([f"--policy.path={repo}"])

@@ -127,8 +127,14 @@ def test_cli(writing, tmp_path):
     result = json.loads((tmp_path / "frechet.json").read_text())
     assert set(result["policies"]) == {"fb", "mdn"} and "--env.letter=a" in result["command"]
     assert result["dataset"]["demo_task"] == "a" and (tmp_path / "frechet.png").is_file()
-    bad = subprocess.run([*cmd[:-2], "--n_episodes=1"], env=os.environ, capture_output=True, text=True, timeout=120)
-    assert bad.returncode != 0 and "error: n_episodes" in bad.stderr
+
+
+def test_cli_rejects_a_bad_flag_with_one_error_line(writing, tmp_path, command):
+    root, ckpts = writing
+    done = command("latentfb-frechet", f"--policy_paths=[{ckpts['latentfb']}]", "--env.type=writing",
+                   "--dataset.repo_id=local/letters", f"--dataset.root={root / 'data'}", "--n_episodes=1",
+                   f"--output_dir={tmp_path}")  # fmt: skip
+    assert done.failed and "error: n_episodes" in done.stderr
 
 
 @pytest.mark.parametrize(

@@ -12,6 +12,7 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
 from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
+from lerobot_latentfb.scripts.collect import main as collect_main
 
 LEROBOT_TRAIN = str(Path(sys.executable).with_name("lerobot-train"))
 
@@ -27,7 +28,9 @@ def lerobot_train(dataset_root: Path, output_dir: Path, *flags: str) -> subproce
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("head", ["latentfb", "mdn_fb", "mdn", "bc"])
+# latentfb and mdn: a feedback head and a plain mixture (mdn_fb and bc save and load through the same class and
+# processors; tests/test_contract.py checks every head's save/load in this process, without a subprocess each).
+@pytest.mark.parametrize("head", ["latentfb", "mdn"])
 def test_lerobot_train_writes_a_checkpoint_that_loads_and_acts(head, switching_dataset, tmp_path):
     result = lerobot_train(switching_dataset, tmp_path / "run", f"--policy.head={head}", "--policy.n_skills=4")
     assert result.returncode == 0, result.stderr[-3000:]
@@ -56,15 +59,13 @@ def test_unknown_head_error_reaches_the_lerobot_train_user(switching_dataset, tm
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("controller", ["p", "pi"])
+@pytest.mark.parametrize("controller", ["pi"])  # p through lerobot-train → lerobot-eval: tests/test_lasa.py
 def test_lerobot_eval_runs_a_trained_policy_on_the_fetch_push_env(controller, tmp_path):
-    """collect → lerobot-train → lerobot-eval --env.type=fetch_push, all real subprocesses; controller=pi trains on
-    LeRobot's delta-timestamp windows of 3 frames (with their `_is_pad` masks) and runs its integral in the env."""
-    env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "egl"}
-    bin_dir = Path(sys.executable).parent
+    """collect → lerobot-train → lerobot-eval --env.type=fetch_push, LeRobot's two as real subprocesses;
+    controller=pi trains on LeRobot's delta-timestamp windows of 3 frames (with their `_is_pad` masks) and runs its
+    integral in the env."""
     data = tmp_path / "fetch_push"
-    collect = [str(bin_dir / "latentfb-collect"), "--n_episodes=3", f"--root={data}", "--progress=false"]
-    assert subprocess.run(collect, env=env, capture_output=True, timeout=300).returncode == 0
+    collect_main(["--n_episodes=3", f"--root={data}", "--progress=false"])
     pi = ["--policy.controller=pi", "--policy.integral_window=3"] if controller == "pi" else []
     train = lerobot_train(data, tmp_path / "run", "--dataset.repo_id=local/fetch_push", "--policy.n_skills=4", *pi)
     assert train.returncode == 0, train.stderr[-3000:]

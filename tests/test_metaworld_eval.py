@@ -1,5 +1,6 @@
 """A multi-task, camera + state + task-string latentfb policy through LeRobot's metaworld env: latentfb-collect
-(LeRobot's own `--env.type=metaworld`) → lerobot-train → lerobot-eval, all real subprocesses on real MuJoCo envs.
+(LeRobot's own `--env.type=metaworld`, in this process) → lerobot-train → lerobot-eval, LeRobot's two as real
+subprocesses on real MuJoCo envs.
 
 lerobot-eval runs `--env.type=metaworld_state` at 480² with `agent_pos`: LeRobot's MetaworldEnv (a subclass: its
 render, its upright flip, its 4 state dims) with shadows off and a step limit it honours. LeRobot's own env type runs
@@ -14,6 +15,8 @@ from pathlib import Path
 import pytest
 from conftest import lerobot_eval
 
+from lerobot_latentfb.scripts.collect import main as collect_main
+
 BIN = Path(sys.executable).parent
 ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "egl"}
 TASKS = "reach-v3,button-press-topdown-v3"
@@ -24,11 +27,8 @@ def test_lerobot_eval_runs_a_multi_task_camera_policy_on_lerobots_metaworld_env(
     data = tmp_path / "metaworld"
     # 64² frames resized as the policy's preprocessor resizes eval's 480² renders. --fast_render (no shadows)
     # makes collection ~7x faster but changes the pixels: fine for this plumbing test, not for training a policy.
-    collect = [str(BIN / "latentfb-collect"), "--env.type=metaworld", f"--env.task={TASKS}", "--n_episodes=1",
-               "--image_size=64", "--fast_render=true", f"--root={data}", "--repo_id=local/metaworld",
-               "--progress=false"]  # fmt: skip
-    result = subprocess.run(collect, env=ENV, capture_output=True, text=True, timeout=600)
-    assert result.returncode == 0, result.stderr[-3000:]
+    collect_main(["--env.type=metaworld", f"--env.task={TASKS}", "--n_episodes=1", "--image_size=64",
+                  "--fast_render=true", f"--root={data}", "--repo_id=local/metaworld", "--progress=false"])  # fmt: skip
     train = [
         str(BIN / "lerobot-train"), "--policy.type=latentfb", "--policy.device=cpu", "--policy.n_skills=4",
         "--policy.vision_backbone=small_cnn", "--policy.resize_shape=[64,64]", "--policy.task_encoder=table",

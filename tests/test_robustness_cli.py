@@ -85,6 +85,7 @@ def checkpoints(tmp_path_factory) -> dict[str, Path]:
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:
+    """The installed command in a fresh process, as a user runs it."""
     return subprocess.run(
         [str(BIN / "latentfb-robustness"), *args], env=ENV, capture_output=True, text=True, timeout=120
     )
@@ -132,9 +133,10 @@ def test_cli_writes_json_markdown_and_plot(checkpoints, tmp_path):
 
 
 @pytest.mark.slow
-def test_cli_sweeps_a_list_of_kinds_on_their_own_grids(checkpoints, tmp_path):
+def test_cli_sweeps_a_list_of_kinds_on_their_own_grids(checkpoints, tmp_path, command):
     out = tmp_path / "out"
-    proc = run_cli(
+    done = command(
+        "latentfb-robustness",
         f"--policy_paths=[{checkpoints['mdn']}]",
         "--env.type=fetch_push",
         "--noise_kind=dropout,action_delay",
@@ -143,7 +145,7 @@ def test_cli_sweeps_a_list_of_kinds_on_their_own_grids(checkpoints, tmp_path):
         "--seed=1000",
         f"--output_dir={out}",
     )
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert not done.failed, done.stderr[-3000:]
     result = json.loads((out / "robustness.json").read_text())
     assert result["noise_kinds"] == ["dropout", "action_delay"] and result["episode_seeds"] == [1000, 1001]
     assert "--noise_kind=dropout,action_delay" in result["command"]
@@ -167,7 +169,6 @@ def test_cli_sweeps_a_list_of_kinds_on_their_own_grids(checkpoints, tmp_path):
     assert "[dropout/robustness.md](dropout/robustness.md)" in table
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize(
     ("flags", "message"),
     [
@@ -175,10 +176,10 @@ def test_cli_sweeps_a_list_of_kinds_on_their_own_grids(checkpoints, tmp_path):
         (["--noise_kind=hold", "--noise_scales=[0,1.5]"], "noise_scales[1]: expected a probability in [0, 1]"),
     ],
 )
-def test_cli_rejects_bad_kinds_before_loading(tmp_path, flags, message):
-    proc = run_cli("--policy_paths=[/nonexistent/pretrained_model]", "--env.type=fetch_push", *flags,
-                   f"--output_dir={tmp_path}")  # fmt: skip
-    assert proc.returncode != 0 and message in proc.stderr
+def test_cli_rejects_bad_kinds_before_loading(tmp_path, flags, message, command):
+    done = command("latentfb-robustness", "--policy_paths=[/nonexistent/pretrained_model]", "--env.type=fetch_push",
+                   *flags, f"--output_dir={tmp_path}")  # fmt: skip
+    assert done.failed and message in done.stderr
     assert not (tmp_path / "robustness.json").exists()
 
 
@@ -268,19 +269,14 @@ def test_policy_env_mismatch_names_the_keys(checkpoints):
         evaluate_robustness([checkpoints["mdn"]], FetchPushEnvConfig(use_gripper=True), [0.0], progress=False)
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize(
     ("scales", "message"),
     [("[0,-0.1]", "noise_scales[1]: expected a finite number ≥ 0"), ("[0,abc]", "Couldn't parse 'abc'")],
 )
-def test_cli_rejects_bad_scales(checkpoints, tmp_path, scales, message):
-    proc = run_cli(
-        f"--policy_paths=[{checkpoints['mdn']}]",
-        "--env.type=fetch_push",
-        f"--noise_scales={scales}",
-        f"--output_dir={tmp_path}",
-    )
-    assert proc.returncode != 0 and message in proc.stderr
+def test_cli_rejects_bad_scales(tmp_path, scales, message, command):
+    done = command("latentfb-robustness", "--policy_paths=[/nonexistent/pretrained_model]", "--env.type=fetch_push",
+                   f"--noise_scales={scales}", f"--output_dir={tmp_path}")  # fmt: skip
+    assert done.failed and message in done.stderr
     assert not (tmp_path / "robustness.json").exists()
 
 

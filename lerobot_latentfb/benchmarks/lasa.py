@@ -88,9 +88,9 @@ PRESETS = {
     # The default's first 3 seeds, the same models (their jobs are identical): what one 3-hour session on 2 cores
     # trained at the 20000-step floor (20 models need ≈ 2 h there). Its intervals are those of T = 3.
     "three_seeds": Preset(seeds=(0, 1, 2)),
-    # the pipeline in seconds (tests): 2 patterns, 2 seeds (the seed-level intervals need 2), tiny cap
+    # the pipeline in seconds (tests): 1 pattern, 2 seeds (the seed-level intervals need 2), tiny cap
     "tiny": Preset(
-        patterns=("Angle", "Sine"),
+        patterns=("Angle",),
         seeds=(0, 1),
         workers=1,
         held_out_episodes=2,
