@@ -94,6 +94,26 @@ def command(monkeypatch, capsys):
     return run
 
 
+def lerobot_train_here(*args: str) -> None:
+    """LeRobot's `lerobot-train` main in this process (its parser, trainer and checkpoint writer), for fixtures that
+    need checkpoints rather than the command's process: `tests/test_lerobot_train.py` runs it as a subprocess."""
+    from lerobot.scripts import lerobot_train
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(sys, "argv", ["lerobot-train", *args])
+        lerobot_train.main()
+
+
+def exception_chain(error: BaseException) -> str:
+    """Every message of an exception and of the ones it was raised from or during: what the user reads in the
+    traceback of a command that wraps a config error (LeRobot's plugin loader re-raises draccus's)."""
+    messages = []
+    while error is not None:
+        messages.append(f"{type(error).__name__}: {error}")
+        error = error.__cause__ or error.__context__
+    return "\n".join(messages)
+
+
 def small_policy(head: str = "latentfb", **overrides) -> LatentFBPolicy:
     torch.manual_seed(0)
     return LatentFBPolicy(small_config(head, **overrides))

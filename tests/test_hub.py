@@ -11,7 +11,7 @@ from pathlib import Path
 import huggingface_hub
 import pytest
 import torch
-from conftest import small_config
+from conftest import exception_chain, lerobot_train_here, small_config
 from lerobot.policies.factory import make_pre_post_processors
 
 from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
@@ -75,18 +75,12 @@ def test_push_to_hub_without_a_repo_id_fails_at_parse_time():
         small_config(push_to_hub=True)
 
 
-@pytest.mark.slow
 def test_lerobot_train_without_a_repo_id_stops_before_training(tmp_path):
-    cmd = [
-        str(BIN / "lerobot-train"),
-        "--policy.type=latentfb",
-        "--policy.push_to_hub=true",
-        "--dataset.repo_id=local/x",
-        f"--dataset.root={tmp_path / 'missing'}",
-        f"--output_dir={tmp_path / 'run'}",
-    ]
-    result = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=300)  # fmt: skip
-    assert result.returncode != 0 and "policy.repo_id" in result.stdout + result.stderr
+    # LeRobot's lerobot-train main in this process: the same parser and config checks as the command
+    with pytest.raises((Exception, SystemExit)) as raised:  # LeRobot's parser exits on a bad config
+        lerobot_train_here("--policy.type=latentfb", "--policy.push_to_hub=true", "--dataset.repo_id=local/x",
+                           f"--dataset.root={tmp_path / 'missing'}", f"--output_dir={tmp_path / 'run'}")  # fmt: skip
+    assert "policy.repo_id" in exception_chain(raised.value)
     assert not (tmp_path / "run").exists()  # nothing was trained or written
 
 

@@ -2,9 +2,6 @@
 time step, on the writing and FetchPush envs; report files, keys and bad input."""
 
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -114,16 +111,14 @@ def test_fetch_push_env(tmp_path):
 
 
 @pytest.mark.slow
-def test_cli(writing, tmp_path):
+def test_cli(writing, tmp_path, command):
     root, ckpts = writing
-    cmd = [
-        str(Path(sys.executable).with_name("latentfb-frechet")), f"--policy_paths=[{ckpts['latentfb']},{ckpts['mdn']}]",
-        "--policy_names=[fb,mdn]", "--env.type=writing", "--env.letter=a", "--dataset.repo_id=local/letters",
-        f"--dataset.root={root / 'data'}", "--noise_scales=[0,0.2]", "--plant_noise_scales=[0,0.2]", "--n_episodes=2",
-        f"--output_dir={tmp_path}",
-    ]  # fmt: skip
-    proc = subprocess.run(cmd, env={**os.environ, "HF_HUB_OFFLINE": "1"}, capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    done = command(
+        "latentfb-frechet", f"--policy_paths=[{ckpts['latentfb']},{ckpts['mdn']}]", "--policy_names=[fb,mdn]",
+        "--env.type=writing", "--env.letter=a", "--dataset.repo_id=local/letters", f"--dataset.root={root / 'data'}",
+        "--noise_scales=[0,0.2]", "--plant_noise_scales=[0,0.2]", "--n_episodes=2", f"--output_dir={tmp_path}",
+    )  # fmt: skip
+    assert not done.failed, done.stderr[-3000:]
     result = json.loads((tmp_path / "frechet.json").read_text())
     assert set(result["policies"]) == {"fb", "mdn"} and "--env.letter=a" in result["command"]
     assert result["dataset"]["demo_task"] == "a" and (tmp_path / "frechet.png").is_file()

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import lerobot_eval
+from conftest import exception_chain, lerobot_eval, lerobot_train_here
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
@@ -51,11 +51,13 @@ def test_lerobot_train_writes_a_checkpoint_that_loads_and_acts(head, switching_d
         assert policy.last_skill.shape == (1,)
 
 
-@pytest.mark.slow
 def test_unknown_head_error_reaches_the_lerobot_train_user(switching_dataset, tmp_path):
-    result = lerobot_train(switching_dataset, tmp_path / "run", "--policy.head=gmm")
-    assert result.returncode != 0
-    assert "policy.head: expected one of" in result.stderr + result.stdout
+    # LeRobot's lerobot-train main in this process: the same parser and config checks as the command
+    with pytest.raises((Exception, SystemExit)) as raised:  # LeRobot's parser exits on a bad config
+        lerobot_train_here("--policy.type=latentfb", "--policy.head=gmm", "--dataset.repo_id=local/switching",
+                           f"--dataset.root={switching_dataset}", f"--output_dir={tmp_path / 'run'}")  # fmt: skip
+    assert "policy.head: expected one of" in exception_chain(raised.value)
+    assert not (tmp_path / "run").exists()
 
 
 @pytest.mark.slow

@@ -1,19 +1,19 @@
 """latentfb-robustness end to end on two tiny lerobot-train checkpoints, plus its matched-seed guarantees.
 
 The slow tests train two 2-step `latentfb` checkpoints (heads latentfb and mdn) on a few random-action
-FetchPush episodes with a real `lerobot-train` subprocess.
+FetchPush episodes with LeRobot's `lerobot-train` main, in this process.
 """
 
 import json
 import os
 import shutil
-import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from conftest import lerobot_train_here
 from lerobot.configs import FeatureType, PolicyFeature, PreTrainedConfig
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.envs import make_env, make_env_pre_post_processors
@@ -61,8 +61,7 @@ def checkpoints(tmp_path_factory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("robustness")
     write_random_dataset(root / "dataset")
     for head in HEADS:
-        cmd = [
-            str(BIN / "lerobot-train"),
+        lerobot_train_here(
             "--policy.type=latentfb",
             f"--policy.head={head}",
             "--policy.device=cpu",
@@ -79,23 +78,16 @@ def checkpoints(tmp_path_factory) -> dict[str, Path]:
             f"--dataset.root={root / 'dataset'}",
             "--wandb.enable=false",
             f"--output_dir={root / head}",
-        ]
-        subprocess.run(cmd, env=ENV, check=True, capture_output=True, timeout=120)
+        )
     return {head: root / head / "checkpoints" / "last" / "pretrained_model" for head in HEADS}
 
 
-def run_cli(*args: str) -> subprocess.CompletedProcess:
-    """The installed command in a fresh process, as a user runs it."""
-    return subprocess.run(
-        [str(BIN / "latentfb-robustness"), *args], env=ENV, capture_output=True, text=True, timeout=120
-    )
-
-
 @pytest.mark.slow
-def test_cli_writes_json_markdown_and_plot(checkpoints, tmp_path):
+def test_cli_writes_json_markdown_and_plot(checkpoints, tmp_path, command):
     out = tmp_path / "out"
     dataset = checkpoints["mdn"].parents[3] / "dataset"  # what both checkpoints were trained on
-    proc = run_cli(
+    done = command(
+        "latentfb-robustness",
         f"--policy_paths=[{checkpoints['latentfb']},{checkpoints['mdn']}]",
         "--policy_names=[latentfb,mdn]",
         "--env.type=fetch_push",
@@ -107,7 +99,7 @@ def test_cli_writes_json_markdown_and_plot(checkpoints, tmp_path):
         "--include_expert=true",
         f"--output_dir={out}",
     )
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert not done.failed, done.stderr[-3000:]
     result = json.loads((out / "robustness.json").read_text())
     assert {"noise_scales", "episode_seeds", "command", "machine", "policies"} <= set(result)
     assert {"noise_reference", "token_keys", "noise_seeding", "arm_seeding"} <= set(result)

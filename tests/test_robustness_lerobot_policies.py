@@ -1,7 +1,7 @@
 """latentfb-robustness for LeRobot's own policy types: ACT, Diffusion and latentfb checkpoints in one run.
 
-The slow tests train tiny ACT, Diffusion and latentfb checkpoints with real `lerobot-train` subprocesses on a
-synthetic letters dataset (the `writing` env: a 3-d pen state plus the letter one-hot as
+The slow tests train tiny ACT, Diffusion and latentfb checkpoints with LeRobot's `lerobot-train` main (in this
+process) on a synthetic letters dataset (the `writing` env: a 3-d pen state plus the letter one-hot as
 `observation.environment_state`, the non-image input ACT and Diffusion accept, with no rendering), then run the
 command's `run` on all three. The fast ones save a tiny camera ACT as lerobot-train saves one, with LeRobot's
 default ImageNet backbone named in its config.
@@ -10,13 +10,13 @@ default ImageNet backbone named in its config.
 import json
 import os
 import shutil
-import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from conftest import lerobot_train_here
 from lerobot.configs import FeatureType, PolicyFeature, PreTrainedConfig
 from lerobot.policies import make_pre_post_processors
 from lerobot.policies.factory import get_policy_class
@@ -55,13 +55,10 @@ def checkpoints(tmp_path_factory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("lerobot_policies")
     letters.write_letters_dataset(root / "data", "local/letters", [LETTER], n_per_letter=2, progress=False)
     for name, flags in TYPES.items():
-        cmd = [
-            str(BIN / "lerobot-train"), *flags, "--policy.device=cpu", "--policy.push_to_hub=false",
-            "--dataset.repo_id=local/letters", f"--dataset.root={root / 'data'}", "--steps=2", "--batch_size=8",
-            "--save_freq=2", "--num_workers=0", "--wandb.enable=false", f"--output_dir={root / name}",
-        ]  # fmt: skip
-        proc = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=300)
-        assert proc.returncode == 0, proc.stderr[-3000:]
+        lerobot_train_here(*flags, "--policy.device=cpu", "--policy.push_to_hub=false",
+                           "--dataset.repo_id=local/letters", f"--dataset.root={root / 'data'}", "--steps=2",
+                           "--batch_size=8", "--save_freq=2", "--num_workers=0", "--wandb.enable=false",
+                           f"--output_dir={root / name}")  # fmt: skip
     return {name: root / name / "checkpoints" / "last" / "pretrained_model" for name in TYPES}
 
 
