@@ -287,12 +287,19 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
     return writer(result, output_dir)
 
 
+def output_dir(preset: str) -> Path:
+    """Where a preset's results go by default; pi_two_seeds is pi's first two seeds, so it writes pi's report."""
+    if preset == "demo":
+        return Path("outputs/demo")
+    return Path("benchmarks/fetchpush") / ("pi" if preset == "pi_two_seeds" else preset)
+
+
 BENCHMARK = Benchmark(
     presets={**PRESETS, **study.PRESETS, **fetchpush_pi.PRESETS},
     default_preset="quick",
     run=run,
     write_report=write_report,
-    output_dir=lambda preset: Path("outputs/demo") if preset == "demo" else Path("benchmarks/fetchpush") / preset,
+    output_dir=output_dir,
     work_dir=Path("outputs/bench/fetchpush"),
     results_file=lambda preset: "study.json" if preset in study.PRESETS else "results.json",
 )

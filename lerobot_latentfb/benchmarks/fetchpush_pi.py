@@ -57,9 +57,10 @@ GRIDS = {"gauss": (0.0, 0.1, 0.2, 0.3), "bias": (0.0, 0.1, 0.2, 0.3)}  # bias 0.
 PI_PLATEAU = Plateau(eval_every=500, patience=4, min_steps=3000, max_steps=20000)
 PRESETS = {
     "pi": PIPreset(500, PI_PLATEAU, tuple(range(8)), GRIDS, 100),  # the design: 8 training seeds per arm
-    # The first 4 of them, the same models and evaluations (identical jobs, one cache): what one 2-core session
-    # trained next to the test suite (P took 20000 steps, the cap, in 23 min on the shared cores).
-    "pi_four_seeds": PIPreset(500, PI_PLATEAU, tuple(range(4)), GRIDS, 100),
+    # The first 2 of them, the same models and evaluations (identical jobs, one cache): what one 2-core session
+    # trained next to the test suite and two other benchmarks (P and PI both ran to the 20000-step cap, P in 20–23
+    # min, PI in 70 on the shared cores). Its intervals are those of T = 2: a screen, not the design's verdict.
+    "pi_two_seeds": PIPreset(500, PI_PLATEAU, (0, 1), GRIDS, 100),
     # The pipeline in seconds (tests); one worker: its jobs run in this process.
     "pi_tiny": PIPreset(8, Plateau(eval_every=5, patience=1, min_steps=5, max_steps=10), (0, 1),
                         {"gauss": (0.0, 0.3), "bias": (0.0, 0.3)}, 2, n_skills=4, val_fraction=0.25, batch_size=32,
