@@ -6,6 +6,8 @@ The paper's variant: observation = the 25-d `observation` with the 3-d `desired_
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 from dataclasses import dataclass, field
 from typing import Any
@@ -111,8 +113,10 @@ def make_fetch_push_env(
     The gymnasium-robotics ids are registered here, not only at import, so that this also works as the
     factory of an AsyncVectorEnv worker (a fresh forkserver process).
     """
-    import gymnasium_robotics
     import mujoco
+
+    with contextlib.redirect_stderr(io.StringIO()):  # its import prints a notice on Adroit envs (unused) to stderr
+        import gymnasium_robotics
 
     if tuple(int(p) for p in mujoco.__version__.split(".")[:2]) >= (3, 12):
         # gymnasium-robotics 1.4.2 compares joint types with MuJoCo enums that changed in 3.12.
