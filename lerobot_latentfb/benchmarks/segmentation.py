@@ -90,7 +90,8 @@ class Preset:
     # Plateau's rel_tol 0.01 LatentFB's loss still improved by > 1% of its best every 1000 steps at 6000 steps, so
     # 0.05; patience 4 stopped the 12 models after 36750 steps in all, patience 3 after 29250 (c2: LatentFB 3250,
     # MDN 2000; c6 nonlinear: 4250–4750; noise-0.1 members 1250–2500), none at the cap: 3. 60 models at ≈ 90 steps/s on
-    # a free core, plus ≈ 3.5 s of scoring each, is ≈ 18 min.
+    # a free core, plus ≈ 3.5 s of scoring each, is ≈ 18 min. Measured (benchmarks/segmentation): 2164 s, no model at
+    # the cap, medians 2500 / 1875 / 1875 steps, on 2 cores that other sessions' jobs shared (load average 3.9–5.8).
     plateau: Plateau = Plateau(eval_every=250, patience=3, min_steps=1000, max_steps=6000, rel_tol=0.05)
     batch_size: int = 256  # the batch HEAD_DEFAULTS were tuned at
     closed_loop_episodes: int = 10  # per model, on episode seeds EVAL_SEED …, the same for every model of a member
