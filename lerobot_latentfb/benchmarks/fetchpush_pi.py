@@ -58,8 +58,8 @@ PI_PLATEAU = Plateau(eval_every=500, patience=4, min_steps=3000, max_steps=20000
 PRESETS = {
     "pi": PIPreset(500, PI_PLATEAU, tuple(range(8)), GRIDS, 100),  # the design: 8 training seeds per arm
     # The first 2 of them, the same models and evaluations (identical jobs, one cache): what one 2-core session
-    # trained next to the test suite and two other benchmarks (P and PI both ran to the 20000-step cap, P in 20–23
-    # min, PI in 70 on the shared cores). Its intervals are those of T = 2: a screen, not the design's verdict.
+    # trained next to the test suite and two other benchmarks (3 of its 4 models ran to the 20000-step cap; P took
+    # 17–23 min a model, PI 70, on the shared cores). Its intervals are those of T = 2: a screen, not a verdict.
     "pi_two_seeds": PIPreset(500, PI_PLATEAU, (0, 1), GRIDS, 100),
     # The pipeline in seconds (tests); one worker: its jobs run in this process.
     "pi_tiny": PIPreset(8, Plateau(eval_every=5, patience=1, min_steps=5, max_steps=10), (0, 1),
