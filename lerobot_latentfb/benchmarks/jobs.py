@@ -155,6 +155,13 @@ def train(job: TrainJob) -> Path:
     return job.checkpoint
 
 
+def training_log(run_dir: Path) -> dict[str, Any]:
+    """How a finished model's training ended (its training_log.json): steps run, plateau step (None: the cap), the
+    step whose weights were kept."""
+    settings = json.loads((run_dir / "training_log.json").read_text())["settings"]
+    return {k: settings[k] for k in ("steps", "plateau_step", "kept_step")}
+
+
 def train_all(jobs: list[TrainJob], workers: int, launcher: str, desc: str = "training") -> list[Path]:
     """`train` every job (`run_jobs`); their checkpoints in job order."""
     return run_jobs(train, [(job,) for job in jobs], workers, launcher, desc)

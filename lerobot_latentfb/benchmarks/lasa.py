@@ -24,7 +24,6 @@ learned field on a grid (streamlines) with the skill executed at each point and 
 positions.
 """
 
-import json
 import shutil
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -35,14 +34,22 @@ import numpy as np
 import torch
 
 from lerobot_latentfb.benchmarks.core import EVAL_SEED, Benchmark, save
-from lerobot_latentfb.benchmarks.jobs import TrainJob, reusable, robustness, run_jobs, skill_table, train_all
+from lerobot_latentfb.benchmarks.jobs import (
+    TrainJob,
+    reusable,
+    robustness,
+    run_jobs,
+    skill_table,
+    train_all,
+    training_log,
+)
 from lerobot_latentfb.datasets.lasa import write_lasa_dataset
 from lerobot_latentfb.envs.lasa import LasaEnvConfig, check_split
 from lerobot_latentfb.envs.lasa_data import DEFAULT_SUBSAMPLE, HELD_OUT_DEMOS, PATTERNS, held_out_positions
 from lerobot_latentfb.envs.pen import FINAL_WINDOW
 from lerobot_latentfb.envs.trajectory_metrics import dtw_distance, hold_last, swept_error_area
+from lerobot_latentfb.evaluation.latents import decoded_goals
 from lerobot_latentfb.evaluation.loading import load_policy
-from lerobot_latentfb.evaluation.noise import load_normalizer_stats
 from lerobot_latentfb.evaluation.robustness import EXPERT_NAME
 from lerobot_latentfb.provenance import provenance, started
 from lerobot_latentfb.reports.lasa_report import write_report
@@ -245,17 +252,10 @@ def learned_field(ckpt: Path, pattern: str, demos: list[np.ndarray]) -> dict[str
         "u": np.round(action.reshape(FIELD_GRID, FIELD_GRID, 2), 4).tolist(),
         "goals": None,
     }
-    if cfg.head == "latentfb":
-        head, stats = policy.model.head, load_normalizer_stats(loaded.path)[STATE_KEY]
-        with torch.no_grad():
-            decoded = head.decoder(head.goals)[:, :2].numpy() * stats["std"] + stats["mean"]  # the state's dims
+    decoded = decoded_goals(loaded, STATE_KEY)
+    if decoded is not None:
         field["goals"] = np.round(decoded, 2).tolist()
     return field
-
-
-def training_log(run_dir: Path) -> dict[str, Any]:
-    settings = json.loads((run_dir / "training_log.json").read_text())["settings"]
-    return {k: settings[k] for k in ("steps", "plateau_step", "kept_step")}
 
 
 BENCHMARK = Benchmark(

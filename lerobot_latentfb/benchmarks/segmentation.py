@@ -38,13 +38,12 @@ import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_latentfb.benchmarks.core import EVAL_SEED, Benchmark, save
-from lerobot_latentfb.benchmarks.jobs import TrainJob, reusable, robustness, run_jobs, train_all
+from lerobot_latentfb.benchmarks.jobs import TrainJob, reusable, robustness, run_jobs, train_all, training_log
 from lerobot_latentfb.datasets.switching_family import SIDECAR, TRUE_SKILL, TRUE_STATE, SystemSpec, family, read_system
 from lerobot_latentfb.datasets.switching_family import write_system as write_member
 from lerobot_latentfb.envs.switching import SwitchingEnv, SwitchingEnvConfig
-from lerobot_latentfb.evaluation.latents import encode_episodes
+from lerobot_latentfb.evaluation.latents import decoded_goals, encode_episodes
 from lerobot_latentfb.evaluation.loading import load_policy
-from lerobot_latentfb.evaluation.noise import load_normalizer_stats
 from lerobot_latentfb.evaluation.segmentation import (
     MIN_SKILL_FRACTION,
     adjusted_rand_index,
@@ -211,10 +210,10 @@ def score(ckpt: Path, root: Path, held_out: list[int], n_episodes: int, keep_fig
     inferred = np.concatenate([e.skills for e in episodes])
     out: dict[str, Any] = {"posterior": labelling(true, inferred), "closed_loop": closed_loop(ckpt, root, n_episodes),
                            "goals": None}  # fmt: skip
-    head = loaded.policy.model.head
-    if hasattr(head, "decoder") and hasattr(head, "goals"):  # latentfb: goals in z, a decoder back to o
+    decoded = decoded_goals(loaded, STATE_KEY)  # latentfb: goals in z, a decoder back to o
+    if decoded is not None:
         used = [c for c in range(loaded.config.n_skills) if np.mean(inferred == c) >= MIN_SKILL_FRACTION]
-        out["goals"] = goals(head, load_normalizer_stats(ckpt)[STATE_KEY], used, system.observe(system.goals))
+        out["goals"] = goals(decoded[used], used, system.observe(system.goals))
     if keep_figure:
         lengths = [len(e.skills) for e in episodes]
         states = np.split(truth[TRUE_STATE].numpy()[:, :2], np.cumsum(lengths)[:-1])
@@ -230,11 +229,9 @@ def score(ckpt: Path, root: Path, held_out: list[int], n_episodes: int, keep_fig
     return out
 
 
-@torch.no_grad()
-def goals(head: torch.nn.Module, stats: dict[str, np.ndarray], used: list[int], true: np.ndarray) -> dict[str, Any]:
-    """The used skills' goals decoded to observation space (f_dec(g_c), unnormalised with the checkpoint's stats),
-    scored against the true goals `true` in that space."""
-    decoded = head.decoder(head.goals[used]).numpy() * stats["std"] + stats["mean"]
+def goals(decoded: np.ndarray, used: list[int], true: np.ndarray) -> dict[str, Any]:
+    """The used skills' goals decoded to observation space (`latents.decoded_goals`), scored against the true goals
+    `true` in that space."""
     recovery = goal_recovery(true, decoded)
     return {"used_skills": used, "decoded": decoded.tolist(), "per_goal": recovery.per_goal.tolist(),
             "mean": float(recovery.per_goal.mean()), "worst": recovery.worst, "spread": recovery.spread}  # fmt: skip
@@ -257,11 +254,6 @@ def closed_loop(ckpt: Path, root: Path, n_episodes: int) -> dict[str, Any]:
         true += labels
     return {**labelling(np.asarray(true), np.asarray(executed, dtype=np.int64)),
             "success": float(np.mean(policy["episode_success"][0]))}  # fmt: skip
-
-
-def training_log(run_dir: Path) -> dict[str, Any]:
-    settings = json.loads((run_dir / "training_log.json").read_text())["settings"]
-    return {k: settings[k] for k in ("steps", "plateau_step", "kept_step")}
 
 
 BENCHMARK = Benchmark(

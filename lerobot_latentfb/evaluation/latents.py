@@ -10,12 +10,13 @@ from pathlib import Path
 import numpy as np
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
-from lerobot.utils.constants import ACTION
+from lerobot.utils.constants import ACTION, OBS_STATE
 from tqdm import tqdm
 
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.loading import LoadedPolicy
+from lerobot_latentfb.evaluation.noise import load_normalizer_stats
 from lerobot_latentfb.frames import frame_columns, frame_order, numpy_columns, windowed
 
 SOURCES = ("posterior", "prior")
@@ -127,3 +128,15 @@ def state_names(config: LatentFBConfig, dataset: LeRobotDataset) -> list[str]:
             else [f"{key}_{i}" for i in range(feature["shape"][0])]
         )
     return names
+
+
+@torch.no_grad()
+def decoded_goals(loaded: LoadedPolicy, key: str = OBS_STATE) -> np.ndarray | None:
+    """Every skill's goal g_c decoded to the observation `key`, (C, D): f_dec(g_c)'s first D dimensions (the state's
+    come first in the decoded observation), unnormalised with the checkpoint's stats of `key`. None for the heads
+    without goals and a decoder (mdn_fb, mdn)."""
+    head = loaded.policy.model.head
+    if not (hasattr(head, "decoder") and hasattr(head, "goals")):
+        return None
+    stats = load_normalizer_stats(loaded.path)[key]
+    return head.decoder(head.goals)[:, : len(stats["std"])].numpy() * stats["std"] + stats["mean"]
