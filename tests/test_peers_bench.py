@@ -32,8 +32,25 @@ def test_tiny_peers_preset_through_the_command(tmp_path):
     gauss = robust["kinds"]["gauss"]["policies"]
     assert gauss["act_s0"]["noise_keys"] == ["observation.environment_state", "observation.state"]
     assert all(t["plateau_step"] is None for t in result["training"].values())  # the tiny cap stops every model
+    # each peer's execution is tuned on seed 0's model and the tuning episodes; every seed is evaluated with the pick
+    tuning = result["execution"]
+    assert tuning["tuning_seed"] == 100_000 and set(tuning["chosen"]) == {"act", "diffusion"}
+    for name, chosen in tuning["chosen"].items():
+        candidates = preset.policies[name].execution
+        assert chosen["chosen"] in candidates and set(chosen["rule"]) == set(candidates)
+        for label in candidates:
+            assert (work / "tiny" / "tuning" / f"{name}.{label}.json").is_file()
+        settings = dict(candidates[chosen["chosen"]])
+        for seed in (0, 1):
+            model = f"{name}_s{seed}"
+            evaluated = json.loads(
+                (work / "tiny" / "variants" / f"{model}.{chosen['chosen']}" / "config.json").read_text()
+            )
+            assert {k: evaluated[k] for k in settings} == settings
+            assert gauss[model]["path"].endswith(f"{model}.{chosen['chosen']}")
     md = (out / "RESULTS.md").read_text()
     targets = [line for line in md.splitlines() if line.startswith("- ") and "→" in line]
+    assert "## Execution, tuned" in md and "| act | chunk | n_action_steps=4 |" in md
     assert len(targets) == 6 and "## Arms at the training-seed level" in md  # 2 kinds × 2 peers, σ=0, latency
     assert sum(line.endswith("no verdict") for line in targets) == 5  # the tiny cap stops every model
     assert "| act | act |" in md and (out / "robustness_kinds.png").is_file()

@@ -12,6 +12,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.policies.factory import make_policy, make_policy_config, make_pre_post_processors
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 
+from lerobot_latentfb.benchmarks import peers
 from lerobot_latentfb.evaluation.loading import load_policy
 from lerobot_latentfb.scripts.collect import main as collect
 from lerobot_latentfb.training import Plateau, train_in_memory, windowed_frames
@@ -32,8 +33,8 @@ def split_data(tmp_path_factory):
     return root
 
 
-def config(policy_type: str) -> PreTrainedConfig:
-    return make_policy_config(policy_type, device="cpu", push_to_hub=False, **TINY[policy_type])
+def config(policy_type: str, **settings) -> PreTrainedConfig:
+    return make_policy_config(policy_type, device="cpu", push_to_hub=False, **{**TINY[policy_type], **settings})
 
 
 def test_frames_are_the_loaders_windows_normalised(split_data):
@@ -66,3 +67,24 @@ def test_a_lerobot_policy_trains_to_its_plateau_and_loads(policy_type, split_dat
     loaded.policy.reset()
     action = loaded.postprocessor(loaded.policy.select_action(loaded.preprocessor(obs)))
     assert action.shape == (1, 3) and torch.isfinite(action).all()
+
+
+@pytest.mark.parametrize("policy_type", ["act", "diffusion"])
+def test_the_peers_normalise_the_environment_state_lerobots_defaults_leave_it_raw(policy_type, split_data):
+    dataset = LeRobotDataset("local/split", root=split_data)
+    stats = {k: torch.as_tensor(v, dtype=torch.float32) for k, v in dataset.meta.stats[OBS_ENV_STATE].items()}
+    obs = {OBS_STATE: torch.as_tensor(dataset.meta.stats[OBS_STATE]["mean"], dtype=torch.float32)[None],
+           OBS_ENV_STATE: stats["max"][None]}  # fmt: skip
+    peer = peers.PRESETS["default"].policies[policy_type].settings["normalization_mapping"]
+    seen = {}
+    for label, mapping in (("lerobot", None), ("peers", peer)):
+        cfg = config(policy_type) if mapping is None else config(policy_type, normalization_mapping=mapping)
+        make_policy(cfg, ds_meta=dataset.meta)
+        pre, _ = make_pre_post_processors(cfg, dataset_stats=dataset.meta.stats)
+        seen[label] = pre(dict(obs))[OBS_ENV_STATE][0]
+    torch.testing.assert_close(seen["lerobot"], stats["max"])  # LeRobot 0.6.1: no ENV entry, the raw coordinates
+    if policy_type == "diffusion":  # MIN_MAX to [−1, 1]: the data's maximum is 1 (a constant dimension's value −1)
+        expected = torch.where(stats["max"] > stats["min"], torch.ones(18), -torch.ones(18))
+    else:  # MEAN_STD
+        expected = (stats["max"] - stats["mean"]) / (stats["std"] + 1e-8)
+    torch.testing.assert_close(seen["peers"], expected, rtol=1e-4, atol=1e-4)

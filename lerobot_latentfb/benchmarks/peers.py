@@ -17,10 +17,13 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
+from lerobot.configs import NormalizationMode
 from lerobot.utils.constants import OBS_ENV_STATE, OBS_STATE
 
-from lerobot_latentfb.benchmarks.core import EVAL_SEED, Benchmark, save, write_lines
+from lerobot_latentfb.benchmarks.core import EVAL_SEED, TUNING_SEED, Benchmark, save, write_lines
+from lerobot_latentfb.benchmarks.fetchpush_arms import Settings, variant
 from lerobot_latentfb.benchmarks.jobs import (
     TrainJob,
     collect_demos,
@@ -34,6 +37,7 @@ from lerobot_latentfb.benchmarks.latency import timings_ms
 from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
 from lerobot_latentfb.evaluation.loading import load_policy
 from lerobot_latentfb.evaluation.noise import PAPER_SCALES
+from lerobot_latentfb.evaluation.paired import tuning_rule
 from lerobot_latentfb.evaluation.robustness import EXPERT_NAME
 from lerobot_latentfb.provenance import header, provenance, reuse_lines, started
 from lerobot_latentfb.reports.intervals import difference, points, target_verdict
@@ -51,12 +55,44 @@ TARGET_KINDS = ("gauss", "bias")
 # Diffusion's (a 3-level U-Net up to 2048 channels) take seconds a step at batch 64 on one core (`make bench-latency`
 # measures their select_action; their training is a GPU job). These keep each architecture and shrink its width:
 SMALL_ACT = {"dim_model": 128, "n_heads": 4, "dim_feedforward": 512, "n_encoder_layers": 2, "n_decoder_layers": 1,
-             "n_vae_encoder_layers": 2, "chunk_size": 10, "n_action_steps": 10}  # fmt: skip
+             "n_vae_encoder_layers": 2, "chunk_size": 10}  # fmt: skip
 # DDIM with 10 inference steps instead of DDPM's 100: what makes Diffusion's rollouts affordable on a CPU. Sizing, one
 # torch thread at batch 64 on this machine: ACT as below 92 ms a training step (1.1 M parameters); Diffusion with
 # down_dims (64, 128, 256) 556 ms (4.3 M), with (32, 64, 128) 189 ms (1.1 M), the one 2 cores can train 3 seeds of.
 SMALL_DIFFUSION = {"down_dims": (32, 64, 128), "diffusion_step_embed_dim": 32, "noise_scheduler_type": "DDIM",
                    "num_inference_steps": 10}  # fmt: skip
+# LeRobot 0.6.1's ACT and Diffusion normalisation maps have no ENV entry, so observation.environment_state (the block
+# and the goal: moves of centimetres on offsets near 1.3 m) would enter raw; each peer normalises it as its STATE.
+ACT_NORMALIZATION = {
+    "normalization_mapping": {
+        "VISUAL": NormalizationMode.MEAN_STD,
+        "STATE": NormalizationMode.MEAN_STD,
+        "ENV": NormalizationMode.MEAN_STD,
+        "ACTION": NormalizationMode.MEAN_STD,
+    }
+}
+DIFFUSION_NORMALIZATION = {
+    "normalization_mapping": {
+        "VISUAL": NormalizationMode.MEAN_STD,
+        "STATE": NormalizationMode.MIN_MAX,
+        "ENV": NormalizationMode.MIN_MAX,
+        "ACTION": NormalizationMode.MIN_MAX,
+    }
+}
+# ACT's learning rate: LeRobot's 1e-5 was still far from its plateau at a 6000-step cap (the first run of this
+# benchmark: held-out action error 0.74 and falling), 1e-4 near it. The execution in the trained config is ensembled;
+# every model is evaluated at the one PolicySpec.execution's tuning picks.
+ACT_TASK = {"n_action_steps": 1, "temporal_ensemble_coeff": 0.01, "optimizer_lr": 1e-4}
+# Execution candidates, the first LeRobot's default (a chunk run open loop; Diffusion's PushT T_a = 8), the other the
+# closed loop latentfb runs: the ACT paper's temporal ensembling, Diffusion replanning every step.
+ACT_EXECUTION = {
+    "chunk": (("n_action_steps", 10), ("temporal_ensemble_coeff", None)),
+    "ensembled": (("n_action_steps", 1), ("temporal_ensemble_coeff", 0.01)),
+}
+DIFFUSION_EXECUTION = {"T_a=8": (("n_action_steps", 8),), "T_a=1": (("n_action_steps", 1),)}
+# LeRobot's PushT setting (the Diffusion Policy paper's T_p = 16, T_a = 8): 0.6.1's defaults (64 / 32) run 32 of
+# FetchPush's 50 steps open loop, and most of each 64-step training window is padding
+DIFFUSION_TASK = {"horizon": 16, "n_action_steps": 8, "drop_n_last_frames": 7}
 PEER_FIXED = {"device": "cpu", "push_to_hub": False, "pretrained_backbone_weights": None}  # no download, no hub
 
 
@@ -65,6 +101,9 @@ class PolicySpec:
     policy_type: str  # latentfb, act, diffusion (any LeRobot policy type)
     settings: dict[str, Any]  # config fields over the type's defaults (latentfb: over HEAD_DEFAULTS)
     batch_size: int  # latentfb's HEAD_DEFAULTS were tuned at 256; ACT and Diffusion at LeRobot's PushT example's 64
+    # execution candidates {label: config overrides}, the first LeRobot's default; the tuning rule picks one on seed
+    # 0's model and the tuning episodes, and every seed is evaluated with it (none: evaluated as trained)
+    execution: dict[str, Settings] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -84,15 +123,24 @@ class Preset:
 
 CPU_POLICIES = {
     LATENTFB: PolicySpec("latentfb", {"n_skills": 20, "device": "cpu"}, 256),
-    "act": PolicySpec("act", {**SMALL_ACT, **PEER_FIXED}, 64),
-    "diffusion": PolicySpec("diffusion", {**SMALL_DIFFUSION, **PEER_FIXED}, 64),
+    "act": PolicySpec("act", {**SMALL_ACT, **ACT_TASK, **ACT_NORMALIZATION, **PEER_FIXED}, 64, ACT_EXECUTION),
+    "diffusion": PolicySpec(
+        "diffusion",
+        {**SMALL_DIFFUSION, **DIFFUSION_TASK, **DIFFUSION_NORMALIZATION, **PEER_FIXED},
+        64,
+        DIFFUSION_EXECUTION,
+    ),  # fmt: skip
 }
 PRESETS = {
     # what 2 cores train in about an hour: the small peers, 3 seeds, a 6000-step cap (≈ 19 min a Diffusion model,
     # 9 min an ACT one; a model at the cap is reported, and a comparison with it gets no verdict), 50 episodes a
     # severity
     "default": Preset(
-        CPU_POLICIES, (0, 1, 2), 300, Plateau(eval_every=500, patience=4, min_steps=2000, max_steps=6000), n_episodes=50
+        CPU_POLICIES,
+        (0, 1, 2),
+        300,
+        Plateau(eval_every=500, patience=4, min_steps=2000, max_steps=12000),
+        n_episodes=50,
     ),  # fmt: skip
     # the pipeline in seconds (tests): tiny models, 2 seeds (the seed-level intervals need 2), a cap every model hits
     "tiny": Preset(
@@ -109,9 +157,11 @@ PRESETS = {
                     "chunk_size": 4,
                     "n_action_steps": 4,
                     "use_vae": False,
+                    **ACT_NORMALIZATION,
                     **PEER_FIXED,
                 },
                 16,
+                {"chunk": (("n_action_steps", 4),), "ensembled": ACT_EXECUTION["ensembled"]},
             ),
             "diffusion": PolicySpec(
                 "diffusion",
@@ -121,9 +171,11 @@ PRESETS = {
                     "n_action_steps": 4,
                     "num_inference_steps": 2,
                     "diffusion_step_embed_dim": 16,
+                    **DIFFUSION_NORMALIZATION,
                     **PEER_FIXED,
                 },
                 16,
+                {"T_a=4": (("n_action_steps", 4),), "T_a=1": (("n_action_steps", 1),)},
             ),
         },
         (0, 1),
@@ -143,6 +195,54 @@ def model_name(policy: str, seed: int) -> str:
     return f"{policy}_s{seed}"
 
 
+def policy_of(model: str) -> str:
+    return model.rsplit("_s", 1)[0]
+
+
+def tune_execution(preset: Preset, root: Path, jobs: dict[str, TrainJob], clean: Path,
+                   launcher: str) -> dict[str, dict[str, Any]]:  # fmt: skip
+    """Per policy with execution candidates, the tuning rule (`paired.tuning_rule`) over them: training seed
+    `preset.seeds[0]`'s model, every candidate on the tuning episodes (TUNING_SEED …, never evaluated) under the
+    first kind's grid; LeRobot's default (the first candidate) stays unless another wins by more than the run
+    detects. Returns {policy: {"chosen": label, "settings": its overrides, "rule": the rule's rows}}."""
+    scales = preset.kinds[TARGET_KINDS[0]]
+    candidates = [(name, label) for name, spec in preset.policies.items() for label in spec.execution]
+    outs = {(name, label): root / "tuning" / f"{name}.{label}.json" for name, label in candidates}
+    sweep_jobs = [([variant(jobs[model_name(name, preset.seeds[0])].checkpoint, preset.policies[name].execution[label],
+                            root / "variants" / f"{model_name(name, preset.seeds[0])}.{label}")],
+                   [f"{name}.{label}"], ENV, scales, TUNING_SEED, preset.n_episodes, clean, out)
+                  for (name, label), out in outs.items()]  # fmt: skip
+    run_jobs(robustness, sweep_jobs, preset.workers, launcher, "tuning the peers' execution")
+    chosen = {}
+    for name, spec in preset.policies.items():
+        if not spec.execution:
+            continue
+        success = {label: np.asarray([json.loads(outs[(name, label)].read_text())["policies"][f"{name}.{label}"]
+                                      ["episode_success"]]) for label in spec.execution}  # fmt: skip
+        rule = tuning_rule(success, scales, next(iter(spec.execution)))
+        chosen[name] = {"chosen": rule["chosen"], "settings": spec.execution[rule["chosen"]], "rule": rule["rows"]}
+    return chosen
+
+
+def sweep_path(root: Path, kind: str, model: str, execution: dict[str, dict[str, Any]]) -> Path:
+    """A model's evaluation under `kind`, named by its execution (a rerun that tunes another one evaluates anew)."""
+    chosen = execution.get(policy_of(model))
+    return root / "eval" / kind / (f"{model}.{chosen['chosen']}.json" if chosen else f"{model}.json")
+
+
+def evaluated(root: Path, jobs: dict[str, TrainJob], model: str, preset: Preset,
+              execution: dict[str, dict[str, Any]]) -> Path:  # fmt: skip
+    """The checkpoint a model is evaluated as: its own, with its policy's chosen execution in config.json."""
+    chosen = execution.get(policy_of(model))
+    if chosen is None:
+        return jobs[model].checkpoint
+    return variant(
+        jobs[model].checkpoint,
+        tuple(tuple(kv) for kv in chosen["settings"]),
+        root / "variants" / f"{model}.{chosen['chosen']}",
+    )
+
+
 def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launcher: str = "local") -> dict[str, Any]:
     preset, start = PRESETS[preset_name], started()
     root = work_dir / preset_name
@@ -159,17 +259,20 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
     reused = {"trained": [n for n, job in jobs.items() if reusable(job)], "evaluated": []}
     chunks = [preset.seeds[i : i + preset.seeds_per_chunk] for i in range(0, len(preset.seeds), preset.seeds_per_chunk)]
     done: list[int] = []
+    execution: dict[str, dict[str, Any]] = {}
     for chunk in chunks:
         names = [model_name(p, s) for s in chunk for p in preset.policies]
         slowest_first = sorted(names, key=lambda n: list(preset.policies)[::-1].index(n.rsplit("_s", 1)[0]))
         train_all([jobs[n] for n in slowest_first], preset.workers, launcher, f"training seeds {list(chunk)}")
-        sweeps = {(kind, n): root / "eval" / kind / f"{n}.json" for kind in preset.kinds for n in names}
+        execution = execution or tune_execution(preset, root, jobs, clean, launcher)  # seed 0 is in the first chunk
+        sweeps = {(kind, n): sweep_path(root, kind, n, execution) for kind in preset.kinds for n in names}
         reused["evaluated"] += [n for (_, n), out in sweeps.items() if out.is_file()]
-        sweep_jobs = [([jobs[n].checkpoint], [n], ENV, preset.kinds[kind], EVAL_SEED, preset.n_episodes, clean, out,
-                       False, None, 0.0, None, kind) for (kind, n), out in sweeps.items()]  # fmt: skip
+        sweep_jobs = [([evaluated(root, jobs, n, preset, execution)], [n], ENV, preset.kinds[kind], EVAL_SEED,
+                       preset.n_episodes, clean, out, False, None, 0.0, None, kind)
+                      for (kind, n), out in sweeps.items()]  # fmt: skip
         run_jobs(robustness, sweep_jobs, preset.workers, launcher, f"evaluating seeds {list(chunk)}")
         done += list(chunk)
-        result = assemble(preset_name, preset, root, clean, split, jobs, done, reused, command, start)
+        result = assemble(preset_name, preset, root, clean, split, jobs, done, reused, command, start, execution)
         result = json.loads(json.dumps(result))  # as --report_only reads it back (tuples become lists)
         save(result, output_dir)
         write_report(result, output_dir)
@@ -178,15 +281,16 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
 
 def assemble(preset_name: str, preset: Preset, root: Path, clean: Path, split: dict[str, list[int]],
              jobs: dict[str, TrainJob], seeds: list[int], reused: dict[str, list[str]], command: str,
-             start: dict[str, Any]) -> dict[str, Any]:  # fmt: skip
+             start: dict[str, Any], execution: dict[str, dict[str, Any]]) -> dict[str, Any]:  # fmt: skip
     """The result of the seeds trained and evaluated so far: the sweeps merged into one multi-kind robustness
-    result (the expert's row included), training, latency and parameter counts."""
+    result (the expert's row included), the execution tuning, training, latency (at the chosen execution) and
+    parameter counts."""
     names = [model_name(p, s) for s in seeds for p in preset.policies]
     kinds: dict[str, dict[str, Any]] = {}
     for kind, scales in preset.kinds.items():
         expert = robustness([], [], ENV, scales, EVAL_SEED, preset.n_episodes, clean,
                             root / "eval" / kind / "expert.json", include_expert=True, noise_kind=kind)  # fmt: skip
-        sweeps = [json.loads((root / "eval" / kind / f"{n}.json").read_text()) for n in names]
+        sweeps = [json.loads(sweep_path(root, kind, n, execution).read_text()) for n in names]
         kinds[kind] = {**expert, "policies": {**{n: s["policies"][n] for n, s in zip(names, sweeps, strict=True)},
                                               EXPERT_NAME: expert["policies"][EXPERT_NAME]}}  # fmt: skip
     robust = {"noise_kinds": list(preset.kinds), "episode_seeds": kinds[next(iter(kinds))]["episode_seeds"],
@@ -197,8 +301,9 @@ def assemble(preset_name: str, preset: Preset, root: Path, clean: Path, split: d
         "benchmark": "peers", "preset": preset_name, "preset_config": asdict(preset), "seeds_done": seeds,
         "env": {"type": ENV.type, "state_split": True}, "split": split, "noise_reference": str(clean),
         "robustness": robust, "training": {n: training_log(jobs[n].out) for n in names},
-        "policies": {p: cost(jobs[model_name(p, seeds[0])].checkpoint, p, preset.latency_calls)
-                     for p in preset.policies},
+        "execution": {"tuning_seed": TUNING_SEED, "kind": TARGET_KINDS[0], "chosen": execution},
+        "policies": {p: cost(evaluated(root, jobs, model_name(p, seeds[0]), preset, execution), p,
+                             preset.latency_calls) for p in preset.policies},
         "reused": reused, **provenance(command, start),
     }  # fmt: skip
 
@@ -255,6 +360,27 @@ def target_lines(result: dict[str, Any]) -> list[str]:
     return lines
 
 
+def execution_lines(result: dict[str, Any]) -> list[str]:
+    """The execution tuning: each peer's candidates on seed 0's model and the tuning episodes, and the pick."""
+    tuning = result["execution"]
+    lines = [f"## Execution, tuned (training seed 0's model, {tuning['kind']} AUC on episodes {tuning['tuning_seed']} "
+             "…, never evaluated)", "",
+             "The first candidate is LeRobot's default; another replaces it only if its gain exceeds the difference "
+             "this one-seed run detects with 80% power (`paired.tuning_rule`; episode-level, so the seed spread it "
+             "cannot see is larger still).", "",
+             "| policy | candidate | settings | tuning AUC | gain [95% CI] | detectable | chosen |",
+             "|---" * 7 + "|"]  # fmt: skip
+    for name, chosen in tuning["chosen"].items():
+        for label, settings in result["preset_config"]["policies"][name]["execution"].items():
+            row = chosen["rule"][label]
+            gain = "—" if row["low"] is None else difference({"difference": row["gain"], "low": row["low"],
+                                                               "high": row["high"]})  # fmt: skip
+            shown = ", ".join(f"{k}={v}" for k, v in settings)
+            lines.append(f"| {name} | {label} | {shown} | {points(row['auc'])} | {gain} | "
+                         f"{points(row['detectable'])} | {'yes' if label == chosen['chosen'] else ''} |")  # fmt: skip
+    return lines
+
+
 def write_report(result: dict[str, Any], output_dir: Path) -> Path:
     output_dir.mkdir(parents=True, exist_ok=True)
     p = result["preset_config"]
@@ -283,16 +409,23 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
                      f"{', '.join(str(t['steps']) for t in runs.values())} | "
                      f"{sum(t['plateau_step'] is None for t in runs.values())}/{len(runs)} | {wall:.0f} | "
                      f"{ms['mean']:.2f} / {ms['p50']:.2f} / {ms['p99']:.2f} |")  # fmt: skip
-    lines += ["", "## Targets (issue 20 §3; computed)", "", *target_lines(result), "",
+    lines += ["", *execution_lines(result), "", "## Targets (issue 20 §3; computed)", "", *target_lines(result), "",
               *arm_lines(result["robustness"]), "",
               "## Choices", "",
               "- Peers at CPU size (`SMALL_ACT`, `SMALL_DIFFUSION`): LeRobot's default ACT and Diffusion do not train "
               "on 2 cores; each keeps its architecture (ACT's CVAE transformer with action chunks, Diffusion's 1-D "
               "U-Net on a 2-frame history) and shrinks its width. Diffusion denoises with DDIM in 10 steps.",
-              "- No peer was tuned: LeRobot's defaults for everything the table does not list; latentfb at its "
-              "shipped defaults (`HEAD_DEFAULTS`), C = 20.",
+              "- What a LeRobot user sets for this task, each in the table's settings: observation.environment_state "
+              "normalised as each peer's STATE (LeRobot 0.6.1's ACT and Diffusion maps have no ENV entry, so the "
+              "block and goal would enter raw; latentfb normalises it); Diffusion at LeRobot's PushT horizon 16 "
+              "(0.6.1's default 64 is longer than an episode); ACT at lr 1e-4 (LeRobot's 1e-5 was far from its "
+              "plateau at the first run's cap). These were diagnosed, not tuned: the benchmark's first run (commit "
+              "543b658) had both peers near 9% success at σ=0.",
+              "- Execution tuned per peer by the tuning rule above (2 candidates each: LeRobot's default and a closed "
+              "loop). latentfb's execution is its shipped one, tuned in the FetchPush study.",
               "- Held-out action error of a chunked policy: the first action of `predict_action_chunk` against the "
-              "frame's own action (`training.lerobot_held_out_metrics`).",
+              "frame's own action (`training.lerobot_held_out_metrics`), in each policy's own normalised units "
+              "(Diffusion's MIN_MAX, the others' MEAN_STD), so it ranks a policy's checkpoints, not the policies.",
               "- The arm tables below are the robustness tool's: their verdicts do not know about the step cap. The "
               "targets above do, and a comparison with a capped model gets none.",
               "- Not run: MT10, because LeRobot 0.6.1's ACT and Diffusion configs take no task string. LeRobot's "
