@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+import torch
 from conftest import lerobot_train_here
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.envs.utils import env_to_policy_features
@@ -20,6 +21,7 @@ from lerobot_latentfb.envs.fetch_push import (
     join_split_state,
     make_fetch_push_env,
 )
+from lerobot_latentfb.evaluation.loading import load_policy
 from lerobot_latentfb.evaluation.robustness import evaluate_kinds
 from lerobot_latentfb.scripts.collect import main as collect
 
@@ -51,6 +53,10 @@ def test_the_split_env_runs_the_same_episode_and_the_expert_acts_the_same():
     assert split_info["is_success"] == full_info["is_success"]
 
 
+# ACT's normalisation map with the environment state (the README's flag)
+ACT_MAPPING = '{"VISUAL": "MEAN_STD", "STATE": "MEAN_STD", "ENV": "MEAN_STD", "ACTION": "MEAN_STD"}'
+
+
 @pytest.mark.slow
 def test_collect_act_latentfb_and_the_expert_row_on_the_split(tmp_path):
     root = tmp_path / "split"
@@ -63,7 +69,7 @@ def test_collect_act_latentfb_and_the_expert_row_on_the_split(tmp_path):
     flags = {"act": ["--policy.type=act", "--policy.dim_model=32", "--policy.n_heads=2", "--policy.dim_feedforward=64",
                      "--policy.n_encoder_layers=1", "--policy.n_decoder_layers=1", "--policy.chunk_size=4",
                      "--policy.n_action_steps=4", "--policy.use_vae=false",
-                     "--policy.pretrained_backbone_weights=null"],
+                     "--policy.pretrained_backbone_weights=null", f"--policy.normalization_mapping={ACT_MAPPING}"],
              "latentfb": ["--policy.type=latentfb", "--policy.n_skills=3"]}  # fmt: skip
     for name, policy in flags.items():
         lerobot_train_here(*policy, "--policy.device=cpu", "--policy.push_to_hub=false",
@@ -78,3 +84,7 @@ def test_collect_act_latentfb_and_the_expert_row_on_the_split(tmp_path):
         assert sweep[name]["noise_keys"] == [OBS_ENV_STATE, OBS_STATE]
     assert sorted(sweep["expert"]["noise_keys"]) == [OBS_ENV_STATE, OBS_STATE]
     assert sweep["expert"]["success"][0] == 1.0  # the expert reads the split state as it reads the full one
+    # the README's flag: ACT normalises the environment state (LeRobot 0.6.1's default map has no ENV entry)
+    act = load_policy("act", paths[0], None, "cpu")
+    mean = {k: torch.as_tensor(stats[k]["mean"], dtype=torch.float32)[None] for k in (OBS_STATE, OBS_ENV_STATE)}
+    assert act.preprocessor(mean)[OBS_ENV_STATE].abs().max() < 1e-4
