@@ -132,9 +132,9 @@ CPU_POLICIES = {
     ),  # fmt: skip
 }
 PRESETS = {
-    # what 2 cores train in about an hour: the small peers, 3 seeds, a 6000-step cap (≈ 19 min a Diffusion model,
-    # 9 min an ACT one; a model at the cap is reported, and a comparison with it gets no verdict), 50 episodes a
-    # severity
+    # the small peers, 3 seeds, a 12000-step cap, 50 episodes a severity: about 1.5 h on 2 cores, most of it
+    # Diffusion (26 min a model to the cap; the report's training seconds). A model at the cap is reported, and a
+    # comparison with it gets no verdict
     "default": Preset(
         CPU_POLICIES,
         (0, 1, 2),
@@ -262,7 +262,7 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
     execution: dict[str, dict[str, Any]] = {}
     for chunk in chunks:
         names = [model_name(p, s) for s in chunk for p in preset.policies]
-        slowest_first = sorted(names, key=lambda n: list(preset.policies)[::-1].index(n.rsplit("_s", 1)[0]))
+        slowest_first = sorted(names, key=lambda n: list(preset.policies)[::-1].index(policy_of(n)))
         train_all([jobs[n] for n in slowest_first], preset.workers, launcher, f"training seeds {list(chunk)}")
         execution = execution or tune_execution(preset, root, jobs, clean, launcher)  # seed 0 is in the first chunk
         sweeps = {(kind, n): sweep_path(root, kind, n, execution) for kind in preset.kinds for n in names}
@@ -322,7 +322,7 @@ def cost(ckpt: Path, policy: str, calls: int) -> dict[str, Any]:
 
 
 def capped_models(result: dict[str, Any], policies: tuple[str, ...]) -> list[str]:
-    return [n for n, t in result["training"].items() if t["plateau_step"] is None and n.rsplit("_s", 1)[0] in policies]
+    return [n for n, t in result["training"].items() if t["plateau_step"] is None and policy_of(n) in policies]
 
 
 def target_lines(result: dict[str, Any]) -> list[str]:
@@ -400,7 +400,7 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
         "s (mean) | select_action ms: mean / p50 / p99 |", "|---" * 9 + "|",
     ]  # fmt: skip
     for name, c in result["policies"].items():
-        runs = {n: t for n, t in result["training"].items() if n.rsplit("_s", 1)[0] == name}
+        runs = {n: t for n, t in result["training"].items() if policy_of(n) == name}
         spec = p["policies"][name]
         shown = {k: v for k, v in spec["settings"].items() if k not in ("device", "push_to_hub")}
         wall = sum(t["wall_seconds"] for t in runs.values()) / len(runs)
