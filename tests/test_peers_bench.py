@@ -56,3 +56,13 @@ def test_tiny_peers_preset_through_the_command(tmp_path):
     assert "| act | act |" in md and (out / "robustness_kinds.png").is_file()
     main([*args, "--report_only=true"])  # re-rendered from results.json alone: the same tables
     assert (out / "RESULTS.md").read_text().split("## Policies")[1] == md.split("## Policies")[1]
+
+
+def test_a_policy_s_own_step_cap_replaces_the_preset_s(tmp_path):
+    preset = peers.PRESETS["default"]
+    jobs = peers.train_jobs(preset, tmp_path, tmp_path / "dart", {"train": [0, 1], "held_out": [2]})
+    assert {n: j.plateau.max_steps for n, j in jobs.items() if n.endswith("_s0")} == {
+        "latentfb_s0": preset.policies["latentfb"].max_steps, "act_s0": preset.plateau.max_steps,
+        "diffusion_s0": preset.plateau.max_steps}  # fmt: skip
+    assert preset.policies["latentfb"].max_steps != preset.plateau.max_steps
+    assert {j.plateau.patience for j in jobs.values()} == {preset.plateau.patience}  # only the cap differs

@@ -13,7 +13,7 @@ evaluated and reported, so a run cut short still has complete seeds to report.
 """
 
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -104,6 +104,7 @@ class PolicySpec:
     # execution candidates {label: config overrides}, the first LeRobot's default; the tuning rule picks one on seed
     # 0's model and the tuning episodes, and every seed is evaluated with it (none: evaluated as trained)
     execution: dict[str, Settings] = field(default_factory=dict)
+    max_steps: int | None = None  # this policy's step cap, over the preset's plateau's (None: the preset's)
 
 
 @dataclass(frozen=True)
@@ -122,7 +123,9 @@ class Preset:
 
 
 CPU_POLICIES = {
-    LATENTFB: PolicySpec("latentfb", {"n_skills": 20, "device": "cpu"}, 256),
+    # latentfb's step costs a tenth of a peer's, so 2 cores afford it the FetchPush study's 40000-step cap: with the
+    # peers' 12000, 2 of 3 latentfb models stopped at the cap while their held-out loss still fell
+    LATENTFB: PolicySpec("latentfb", {"n_skills": 20, "device": "cpu"}, 256, max_steps=40000),
     "act": PolicySpec("act", {**SMALL_ACT, **ACT_TASK, **ACT_NORMALIZATION, **PEER_FIXED}, 64, ACT_EXECUTION),
     "diffusion": PolicySpec(
         "diffusion",
@@ -199,6 +202,17 @@ def policy_of(model: str) -> str:
     return model.rsplit("_s", 1)[0]
 
 
+def train_jobs(preset: Preset, root: Path, dart: Path, split: dict[str, list[int]]) -> dict[str, TrainJob]:
+    """Every model of the preset: each policy on the same DART demos and split, to its held-out plateau (its own
+    step cap where it names one)."""
+    return {model_name(name, seed): TrainJob(LATENTFB, spec.settings, REPO_ID, dart, root / "train" /
+                                             model_name(name, seed), seed, spec.batch_size, episodes=split["train"],
+                                             plateau=replace(preset.plateau, max_steps=spec.max_steps)
+                                             if spec.max_steps else preset.plateau,
+                                             val_episodes=split["held_out"], policy_type=spec.policy_type)
+            for seed in preset.seeds for name, spec in preset.policies.items()}  # fmt: skip
+
+
 def tune_execution(preset: Preset, root: Path, jobs: dict[str, TrainJob], clean: Path,
                    launcher: str) -> dict[str, dict[str, Any]]:  # fmt: skip
     """Per policy with execution candidates, the tuning rule (`paired.tuning_rule`) over them: training seed
@@ -251,11 +265,7 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
     n_dart = collect_demos(ENV, dart, preset.n_demos, REPO_ID, 0, preset.dart_noise)
     n_val = max(1, round(preset.val_fraction * n_dart))
     split = {"train": list(range(n_dart - n_val)), "held_out": list(range(n_dart - n_val, n_dart))}
-    jobs = {model_name(name, seed): TrainJob(LATENTFB, spec.settings, REPO_ID, dart, root / "train" /
-                                             model_name(name, seed), seed, spec.batch_size, episodes=split["train"],
-                                             plateau=preset.plateau, val_episodes=split["held_out"],
-                                             policy_type=spec.policy_type)
-            for seed in preset.seeds for name, spec in preset.policies.items()}  # fmt: skip
+    jobs = train_jobs(preset, root, dart, split)
     reused = {"trained": [n for n, job in jobs.items() if reusable(job)], "evaluated": []}
     chunks = [preset.seeds[i : i + preset.seeds_per_chunk] for i in range(0, len(preset.seeds), preset.seeds_per_chunk)]
     done: list[int] = []
@@ -392,12 +402,12 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
         f"observation.environment_state: the block's and goal's 18), DART demos (σ = {p['dart_noise']}, "
         f"{len(result['split']['train'])} train / {len(result['split']['held_out'])} held-out episodes), training "
         f"seeds {result['seeds_done']} of {tuple(p['seeds'])}; every model to its held-out plateau (evaluation every "
-        f"{plateau['eval_every']} steps, patience {plateau['patience']}, from {plateau['min_steps']}, cap "
-        f"{plateau['max_steps']}). Evaluation: {p['n_episodes']} episodes per severity on seeds {EVAL_SEED} …, the "
+        f"{plateau['eval_every']} steps, patience {plateau['patience']}, from {plateau['min_steps']}, the table's "
+        f"cap). Evaluation: {p['n_episodes']} episodes per severity on seeds {EVAL_SEED} …, the "
         "same noise draws for every model and the scripted expert; the noise std is σ × the clean demos' std.", "",
         "## Policies", "",
-        "| policy | type | settings over its defaults | batch | parameters | steps (per seed) | at the cap | training "
-        "s (mean) | select_action ms: mean / p50 / p99 |", "|---" * 9 + "|",
+        "| policy | type | settings over its defaults | batch | parameters | steps (per seed) | at the cap (of) | "
+        "training s (mean) | select_action ms: mean / p50 / p99 |", "|---" * 9 + "|",
     ]  # fmt: skip
     for name, c in result["policies"].items():
         runs = {n: t for n, t in result["training"].items() if policy_of(n) == name}
@@ -407,7 +417,8 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
         ms = c["select_action_ms"]
         lines.append(f"| {name} | {c['type']} | `{shown}` | {spec['batch_size']} | {c['parameters']:,} | "
                      f"{', '.join(str(t['steps']) for t in runs.values())} | "
-                     f"{sum(t['plateau_step'] is None for t in runs.values())}/{len(runs)} | {wall:.0f} | "
+                     f"{sum(t['plateau_step'] is None for t in runs.values())}/{len(runs)} "
+                     f"({spec['max_steps'] or plateau['max_steps']}) | {wall:.0f} | "
                      f"{ms['mean']:.2f} / {ms['p50']:.2f} / {ms['p99']:.2f} |")  # fmt: skip
     lines += ["", *execution_lines(result), "", "## Targets (issue 20 §3; computed)", "", *target_lines(result), "",
               *arm_lines(result["robustness"]), "",
