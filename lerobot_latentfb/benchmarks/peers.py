@@ -222,8 +222,7 @@ def tune_execution(preset: Preset, root: Path, jobs: dict[str, TrainJob], clean:
     scales = preset.kinds[TARGET_KINDS[0]]
     candidates = [(name, label) for name, spec in preset.policies.items() for label in spec.execution]
     outs = {(name, label): root / "tuning" / f"{name}.{label}.json" for name, label in candidates}
-    sweep_jobs = [([variant(jobs[model_name(name, preset.seeds[0])].checkpoint, preset.policies[name].execution[label],
-                            root / "variants" / f"{model_name(name, preset.seeds[0])}.{label}")],
+    sweep_jobs = [([execution_variant(root, jobs, model_name(name, preset.seeds[0]), preset, label)],
                    [f"{name}.{label}"], ENV, scales, TUNING_SEED, preset.n_episodes, clean, out)
                   for (name, label), out in outs.items()]  # fmt: skip
     run_jobs(robustness, sweep_jobs, preset.workers, launcher, "tuning the peers' execution")
@@ -244,17 +243,17 @@ def sweep_path(root: Path, kind: str, model: str, execution: dict[str, dict[str,
     return root / "eval" / kind / (f"{model}.{chosen['chosen']}.json" if chosen else f"{model}.json")
 
 
+def execution_variant(root: Path, jobs: dict[str, TrainJob], model: str, preset: Preset, label: str) -> Path:
+    """`model`'s checkpoint with its policy's execution candidate `label` in config.json (`fetchpush_arms.variant`)."""
+    return variant(jobs[model].checkpoint, preset.policies[policy_of(model)].execution[label],
+                   root / "variants" / f"{model}.{label}")  # fmt: skip
+
+
 def evaluated(root: Path, jobs: dict[str, TrainJob], model: str, preset: Preset,
               execution: dict[str, dict[str, Any]]) -> Path:  # fmt: skip
     """The checkpoint a model is evaluated as: its own, with its policy's chosen execution in config.json."""
     chosen = execution.get(policy_of(model))
-    if chosen is None:
-        return jobs[model].checkpoint
-    return variant(
-        jobs[model].checkpoint,
-        tuple(tuple(kv) for kv in chosen["settings"]),
-        root / "variants" / f"{model}.{chosen['chosen']}",
-    )
+    return jobs[model].checkpoint if chosen is None else execution_variant(root, jobs, model, preset, chosen["chosen"])
 
 
 def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launcher: str = "local") -> dict[str, Any]:
