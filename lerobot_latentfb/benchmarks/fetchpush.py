@@ -288,10 +288,10 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
 
 
 def output_dir(preset: str) -> Path:
-    """Where a preset's results go by default; pi_two_seeds is pi's first two seeds, so it writes pi's report."""
+    """Where a preset's results go by default; pi_two_seeds, pi's first run, is kept beside pi's report."""
     if preset == "demo":
         return Path("outputs/demo")
-    return Path("benchmarks/fetchpush") / ("pi" if preset == "pi_two_seeds" else preset)
+    return Path("benchmarks/fetchpush") / ("pi/superseded_two_seeds_cap20k" if preset == "pi_two_seeds" else preset)
 
 
 BENCHMARK = Benchmark(

@@ -69,9 +69,12 @@ class OptionsPreset:
 
 
 GRIDS = {"gauss": (0.0, 0.1, 0.2, 0.3), "bias": (0.0, 0.1, 0.2, 0.3)}  # bias 0.2: the issue's target level
-# 500 demos and a 20k-step cap, not the quick protocol's 1000 and 40k: 2 × 8 models, PI's training steps costing
-# about twice P's (each sample encodes its W = 10-frame window), fit one 2-core session only so.
-PI_PLATEAU = Plateau(eval_every=500, patience=4, min_steps=3000, max_steps=20000)
+# 500 demos, not the quick protocol's 1000: PI's training steps cost about twice P's (each sample encodes its
+# W = 10-frame window). The first run's 20000-step cap (PI_PLATEAU_CAP20K) stopped 3 of its 4 models while they still
+# improved, so no comparison had a verdict; the design's 8 seeds train to an 80000-step cap, as ema_cap80k raised
+# the quick protocol's (every model there then met its plateau). On quiet cores a P model takes ~3 min, a PI ~10.
+PI_PLATEAU = Plateau(eval_every=500, patience=4, min_steps=3000, max_steps=80000)
+PI_PLATEAU_CAP20K = Plateau(eval_every=500, patience=4, min_steps=3000, max_steps=20000)  # pi_two_seeds' run
 TINY_PLATEAU = Plateau(eval_every=5, patience=1, min_steps=5, max_steps=10)  # the pipeline in seconds (tests)
 EMA_ARMS = {"LatentFB": {}, "LatentFB-EMA": {"ema_decay": 0.999}}
 # Issue 17's "lr warm-up and cosine decay": 1000 warm-up steps, then η decays to η/100 by step 20000, below the
@@ -91,10 +94,10 @@ EARLY_ARMS = {
 }
 PRESETS = {
     "pi": OptionsPreset(500, PI_PLATEAU, tuple(range(8)), GRIDS, 100),  # the design: 8 training seeds per arm
-    # The first 2 of them, the same models and evaluations (identical jobs, one cache): what one 2-core session
-    # trained next to the test suite and two other benchmarks (3 of its 4 models ran to the 20000-step cap; P took
-    # 17–23 min a model, PI 70, on the shared cores). Its intervals are those of T = 2: a screen, not a verdict.
-    "pi_two_seeds": OptionsPreset(500, PI_PLATEAU, (0, 1), GRIDS, 100),
+    # The first run: 2 seeds at the 20000-step cap, what one 2-core session trained next to the test suite and two
+    # other benchmarks (3 of its 4 models ran to the cap; P took 17–23 min a model, PI 70, on the shared cores). Its
+    # intervals are those of T = 2: a screen, not a verdict. Kept so its committed report re-renders.
+    "pi_two_seeds": OptionsPreset(500, PI_PLATEAU_CAP20K, (0, 1), GRIDS, 100),
     # The pipeline in seconds (tests); one worker: its jobs run in this process.
     "pi_tiny": OptionsPreset(8, TINY_PLATEAU, (0, 1), {"gauss": (0.0, 0.3), "bias": (0.0, 0.3)}, 2, n_skills=4,
                              val_fraction=0.25, batch_size=32, workers=1),
