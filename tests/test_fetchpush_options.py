@@ -113,3 +113,13 @@ def test_the_early_preset_shares_ema_cap80ks_reference_models_and_sets_each_arms
     assert settings["LatentFB-kmeans"]["goal_init"] == "kmeans" and settings["LatentFB-freebits"]["kl_free_bits"] == 1
     assert settings["LatentFB-KLwarmup"]["kl_warmup_steps"] == 5000
     assert len({arm.model.name for arm in early.values()}) == len(early)  # five distinct models per seed
+
+
+def test_the_skills8_preset_reuses_earlys_models_on_tuning_seeds_only():
+    early, skills8 = fetchpush_options.arms(PRESETS["early"]), fetchpush_options.arms(PRESETS["skills8"])
+    for name in ("LatentFB", "LatentFB-kmeans", "LatentFB-C10"):
+        assert skills8[name].model == early[name].model  # early's seeds 10–13 are not retrained
+    both = settings_for(skills8["LatentFB-C10-kmeans"].model)
+    assert both["n_skills"] == 10 and both["goal_init"] == "kmeans"
+    preset = PRESETS["skills8"]
+    assert preset.episode_seed == TUNING_SEED and min(preset.seeds) == 10 and len(preset.seeds) == 8  # it decides

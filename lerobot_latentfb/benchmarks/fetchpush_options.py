@@ -92,6 +92,17 @@ EARLY_ARMS = {
     "LatentFB-kmeans": {"goal_init": "kmeans"},
     "LatentFB-C10": {"n_skills": 10},
 }
+# The follow-up of `early`, set from its first chunk (tuning seeds 10 and 11, tuning episodes: a tuning decision). There
+# the shipped seed 11 collapsed (closed-loop selection AUC 85 at step 2000, about 20 from step 8000 on) and both KL arms
+# collapsed on both seeds, while C = 10 and k-means goals stayed at 80–95 on both. 4 seeds detect only differences of
+# tens of points when one arm is bimodal, so these two candidates and their combination get the 8 tuning seeds 10 …
+# 17 (seeds 10–13 of the first three arms are `early`'s models: one --work_dir, identical jobs).
+SKILL_ARMS = {
+    "LatentFB": {},
+    "LatentFB-kmeans": {"goal_init": "kmeans"},
+    "LatentFB-C10": {"n_skills": 10},
+    "LatentFB-C10-kmeans": {"n_skills": 10, "goal_init": "kmeans"},
+}
 PRESETS = {
     "pi": OptionsPreset(500, PI_PLATEAU, tuple(range(8)), GRIDS, 100),  # the design: 8 training seeds per arm
     # The first run: 2 seeds at the 20000-step cap, what one 2-core session trained next to the test suite and two
@@ -120,6 +131,9 @@ PRESETS = {
     # ema_cap80k's design (its --work_dir: its LatentFB models are this run's reference arm) with EARLY_ARMS.
     "early": OptionsPreset(1000, Plateau(max_steps=80000), (10, 11, 12, 13), {"gauss": (0.0, 0.1, 0.2, 0.3)}, 50,
                            arms=EARLY_ARMS, episode_seed=TUNING_SEED, snapshot_every=2000),
+    # early's design (its --work_dir) with SKILL_ARMS on 8 tuning seeds.
+    "skills8": OptionsPreset(1000, Plateau(max_steps=80000), tuple(range(10, 18)), {"gauss": (0.0, 0.1, 0.2, 0.3)}, 50,
+                             arms=SKILL_ARMS, episode_seed=TUNING_SEED, snapshot_every=2000),
     "ema_tiny": OptionsPreset(8, TINY_PLATEAU, (10, 11), {"gauss": (0.0, 0.3)}, 2, n_skills=4, val_fraction=0.25,
                               batch_size=32, workers=1, arms={"LatentFB": {}, "LatentFB-EMA": {"ema_decay": 0.9}},
                               episode_seed=TUNING_SEED, snapshot_every=5, selection_episodes=1),
