@@ -117,9 +117,8 @@ def test_the_early_preset_shares_ema_cap80ks_reference_models_and_sets_each_arms
 
 def test_the_skills8_preset_reuses_earlys_models_on_tuning_seeds_only():
     early, skills8 = fetchpush_options.arms(PRESETS["early"]), fetchpush_options.arms(PRESETS["skills8"])
-    for name in ("LatentFB", "LatentFB-kmeans", "LatentFB-C10"):
-        assert skills8[name].model == early[name].model  # early's seeds 10–13 are not retrained
-    both = settings_for(skills8["LatentFB-C10-kmeans"].model)
-    assert both["n_skills"] == 10 and both["goal_init"] == "kmeans"
+    assert set(skills8) == {"LatentFB", "LatentFB-kmeans", "LatentFB-C10"}
+    for name, arm in skills8.items():
+        assert arm.model == early[name].model  # early's seeds 10–13 are not retrained
     preset = PRESETS["skills8"]
     assert preset.episode_seed == TUNING_SEED and min(preset.seeds) == 10 and len(preset.seeds) == 8  # it decides

@@ -95,14 +95,10 @@ EARLY_ARMS = {
 # The follow-up of `early`, set from its first chunk (tuning seeds 10 and 11, tuning episodes: a tuning decision). There
 # the shipped seed 11 collapsed (closed-loop selection AUC 85 at step 2000, about 20 from step 8000 on) and both KL arms
 # collapsed on both seeds, while C = 10 and k-means goals stayed at 80–95 on both. 4 seeds detect only differences of
-# tens of points when one arm is bimodal, so these two candidates and their combination get the 8 tuning seeds 10 …
-# 17 (seeds 10–13 of the first three arms are `early`'s models: one --work_dir, identical jobs).
-SKILL_ARMS = {
-    "LatentFB": {},
-    "LatentFB-kmeans": {"goal_init": "kmeans"},
-    "LatentFB-C10": {"n_skills": 10},
-    "LatentFB-C10-kmeans": {"n_skills": 10, "goal_init": "kmeans"},
-}
+# tens of points when one arm is bimodal, so these two candidates get the 8 tuning seeds 10 … 17 (seeds 10–13 are
+# `early`'s models: one --work_dir, identical jobs). Their combination is left out: its 8 models would not fit the
+# session beside the 12 new ones, and the rule compares each candidate with the shipped arm, not with each other.
+SKILL_ARMS = {"LatentFB": {}, "LatentFB-kmeans": {"goal_init": "kmeans"}, "LatentFB-C10": {"n_skills": 10}}
 PRESETS = {
     "pi": OptionsPreset(500, PI_PLATEAU, tuple(range(8)), GRIDS, 100),  # the design: 8 training seeds per arm
     # The first run: 2 seeds at the 20000-step cap, what one 2-core session trained next to the test suite and two
