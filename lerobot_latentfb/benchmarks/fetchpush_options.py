@@ -15,7 +15,7 @@ comparison (each arm − the first) and the figure. Training seeds go in chunks,
 cut short still has complete seeds to report.
 """
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -72,9 +72,9 @@ GRIDS = {"gauss": (0.0, 0.1, 0.2, 0.3), "bias": (0.0, 0.1, 0.2, 0.3)}  # bias 0.
 # 500 demos, not the quick protocol's 1000: PI's training steps cost about twice P's (each sample encodes its
 # W = 10-frame window). The first run's 20000-step cap (PI_PLATEAU_CAP20K) stopped 3 of its 4 models while they still
 # improved, so no comparison had a verdict; the design's 8 seeds train to an 80000-step cap, as ema_cap80k raised
-# the quick protocol's (every model there then met its plateau). On quiet cores a P model takes ~3 min, a PI ~10.
+# the quick protocol's (every model there then met its plateau).
 PI_PLATEAU = Plateau(eval_every=500, patience=4, min_steps=3000, max_steps=80000)
-PI_PLATEAU_CAP20K = Plateau(eval_every=500, patience=4, min_steps=3000, max_steps=20000)  # pi_two_seeds' run
+PI_PLATEAU_CAP20K = replace(PI_PLATEAU, max_steps=20000)  # pi_two_seeds' run
 TINY_PLATEAU = Plateau(eval_every=5, patience=1, min_steps=5, max_steps=10)  # the pipeline in seconds (tests)
 EMA_ARMS = {"LatentFB": {}, "LatentFB-EMA": {"ema_decay": 0.999}}
 # Issue 17's "lr warm-up and cosine decay": 1000 warm-up steps, then η decays to η/100 by step 20000, below the
@@ -98,7 +98,12 @@ EARLY_ARMS = {
 # tens of points when one arm is bimodal, so these two candidates get the 8 tuning seeds 10 … 17 (seeds 10–13 are
 # `early`'s models: one --work_dir, identical jobs). Their combination is left out: its 8 models would not fit the
 # session beside the 12 new ones, and the rule compares each candidate with the shipped arm, not with each other.
-SKILL_ARMS = {"LatentFB": {}, "LatentFB-kmeans": {"goal_init": "kmeans"}, "LatentFB-C10": {"n_skills": 10}}
+SKILL_ARMS = {name: EARLY_ARMS[name] for name in ("LatentFB", "LatentFB-kmeans", "LatentFB-C10")}
+# The reliability design every issue-17 preset below shares (ema's with an 80000-step cap, see ema_cap80k): LatentFB
+# against its arms on 4 tuning seeds and the tuning episodes, Gaussian noise on the quick σ grid, snapshots for
+# closed-loop selection. Each preset that reuses it runs with ema_cap80k's --work_dir, so its shipped models are shared.
+RELIABILITY = OptionsPreset(1000, Plateau(max_steps=80000), (10, 11, 12, 13), {"gauss": (0.0, 0.1, 0.2, 0.3)}, 50,
+                            arms=EMA_ARMS, episode_seed=TUNING_SEED, snapshot_every=2000)  # fmt: skip
 PRESETS = {
     "pi": OptionsPreset(500, PI_PLATEAU, tuple(range(8)), GRIDS, 100),  # the design: 8 training seeds per arm
     # The first run: 2 seeds at the 20000-step cap, what one 2-core session trained next to the test suite and two
@@ -119,17 +124,13 @@ PRESETS = {
     # seed 10 stopped at the cap while their held-out action error still fell, so no comparison there has a verdict.
     # Every model that stopped at its plateau below 40000 is the same model here (`jobs.reusable`); only the capped
     # ones train on. Its own --work_dir: a cache root holds one protocol.
-    "ema_cap80k": OptionsPreset(1000, Plateau(max_steps=80000), (10, 11, 12, 13), {"gauss": (0.0, 0.1, 0.2, 0.3)}, 50,
-                                arms=EMA_ARMS, episode_seed=TUNING_SEED, snapshot_every=2000),
+    "ema_cap80k": RELIABILITY,
     # ema_cap80k's design (its --work_dir: its LatentFB models are this run's reference arm) with the schedule arm.
-    "schedule": OptionsPreset(1000, Plateau(max_steps=80000), (10, 11, 12, 13), {"gauss": (0.0, 0.1, 0.2, 0.3)}, 50,
-                              arms=SCHEDULE_ARMS, episode_seed=TUNING_SEED, snapshot_every=2000),
+    "schedule": replace(RELIABILITY, arms=SCHEDULE_ARMS),
     # ema_cap80k's design (its --work_dir: its LatentFB models are this run's reference arm) with EARLY_ARMS.
-    "early": OptionsPreset(1000, Plateau(max_steps=80000), (10, 11, 12, 13), {"gauss": (0.0, 0.1, 0.2, 0.3)}, 50,
-                           arms=EARLY_ARMS, episode_seed=TUNING_SEED, snapshot_every=2000),
+    "early": replace(RELIABILITY, arms=EARLY_ARMS),
     # early's design (its --work_dir) with SKILL_ARMS on 8 tuning seeds.
-    "skills8": OptionsPreset(1000, Plateau(max_steps=80000), tuple(range(10, 18)), {"gauss": (0.0, 0.1, 0.2, 0.3)}, 50,
-                             arms=SKILL_ARMS, episode_seed=TUNING_SEED, snapshot_every=2000),
+    "skills8": replace(RELIABILITY, seeds=tuple(range(10, 18)), arms=SKILL_ARMS),
     "ema_tiny": OptionsPreset(8, TINY_PLATEAU, (10, 11), {"gauss": (0.0, 0.3)}, 2, n_skills=4, val_fraction=0.25,
                               batch_size=32, workers=1, arms={"LatentFB": {}, "LatentFB-EMA": {"ema_decay": 0.9}},
                               episode_seed=TUNING_SEED, snapshot_every=5, selection_episodes=1),
