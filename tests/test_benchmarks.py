@@ -82,3 +82,31 @@ def test_a_re_render_says_whether_the_code_changed_since_the_numbers():
     assert re.match(r"lerobot_latentfb/ changed in \d+ commits since \w+, where these numbers were computed", older)
     assert "not in this repository's history" in changes_since("0000000")
     assert "not recorded" in changes_since(None)
+
+
+def test_the_writing_pi_seeds_pipeline_compares_p_and_pi_at_the_seed_level(tmp_path, capsys):
+    # pi_tiny is pi_seeds' pipeline in seconds: the P / PI pair only, two training seeds each, every model to its
+    # held-out plateau on letters of another generator seed, a seeds × letters interval of PI − P per score.
+    out, work = tmp_path / "out", tmp_path / "work"
+    args = ["--benchmark=writing", "--preset=pi_tiny", f"--output_dir={out}", f"--work_dir={work}"]
+    main(args)
+    result = json.loads((out / "results.json").read_text())
+    names = {f"{arm} s{seed}" for arm in ("LatentFB-P (1 frame)", "LatentFB-PI (1 frame)") for seed in (0, 1)}
+    assert set(result["policy_of"]) == names == set(result["training"])
+    assert all(set(r["policies"]) == names for r in result["results"].values())
+    # the seeds are real training seeds: two models of one arm differ
+    first = result["results"]["a"]["policies"]
+    assert (
+        first["LatentFB-PI (1 frame) s0"]["plant"]["frechet_final"]
+        != first["LatentFB-PI (1 frame) s1"]["plant"]["frechet_final"]
+    )
+    assert all(t["steps"] <= 10 for t in result["training"].values())  # pi_tiny's plateau cap
+    md = (out / "RESULTS.md").read_text()
+    assert "## PI − P at the training-seed level" in md and (out / "results.png").is_file()
+    assert md.count("- PI's last-step Fréchet") == 2 and "a model stopped at the step cap" in md  # tiny: the 10-step cap
+    assert "## Task completion" not in md  # not the four-policy report
+    main([*args, "--report_only=true"])
+    assert [line for line in (out / "RESULTS.md").read_text().splitlines() if line.startswith("|")] == [
+        line for line in md.splitlines() if line.startswith("|")
+    ]
+    capsys.readouterr()

@@ -6,6 +6,10 @@ seed, steps) → per letter, `evaluate_latent_frechet` on `--env.type=writing` w
 episode seeds under observation noise (pen position only) and plant noise → skills per letter from the posterior
 segmentation of the demos (`skill_stats.usage_by_task`) → RESULTS.md, results.json and results.png (default
 benchmarks/writing).
+
+`--preset=pi_seeds` (issue 18's writing target at the training-seed level): only the LatentFB-P / LatentFB-PI pair,
+8 training seeds each, every model trained to its held-out plateau on letters of another generator seed; its report
+(benchmarks/writing/pi_seeds) gives each model's scores and seed-level intervals of PI − P.
 """
 
 import shutil
@@ -20,14 +24,17 @@ import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_latentfb.benchmarks.core import DETERMINISTIC, EARLIER_LATENTFB, EVAL_SEED, Benchmark, save
-from lerobot_latentfb.benchmarks.jobs import TrainJob, train_all
+from lerobot_latentfb.benchmarks.jobs import TrainJob, train_all, training_summary
 from lerobot_latentfb.datasets import letters
 from lerobot_latentfb.envs.writing import WritingEnvConfig
 from lerobot_latentfb.evaluation.latent_frechet import evaluate_latent_frechet
 from lerobot_latentfb.evaluation.latents import encode_episodes
 from lerobot_latentfb.evaluation.loading import load_policy
+from lerobot_latentfb.evaluation.paired import crossed_interval, verdict
 from lerobot_latentfb.evaluation.skill_stats import usage_by_task
 from lerobot_latentfb.provenance import header, provenance, started
+from lerobot_latentfb.reports.intervals import target_verdict, verdict_of
+from lerobot_latentfb.training import Plateau
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -61,13 +68,34 @@ class Preset:
     n_episodes: int = 10  # per letter and noise scale
     batch_size: int = 256
     workers: int = 2  # parallel training processes (one torch thread each)
+    seeds: tuple[int, ...] = (0,)  # training seeds per arm
+    pi_only: bool = False  # only the P / PI pair (PI_POLICIES): issue 18's seed-level comparison
+    plateau: Plateau | None = None  # train to the held-out plateau (instead of `steps`) on the validation letters
+    n_val_per_letter: int = 0  # held-out letters for the plateau (generator seed VAL_SEED, not the training seed 0)
 
 
+VAL_SEED = 1  # the held-out letters' generator seed: other samples of the same templates
 PRESETS = {
     "default": Preset(),  # the committed benchmarks/writing results
     # the pipeline in seconds (tests)
     "tiny": Preset(letters=("a", "o"), n_per_letter=2, steps=10, n_episodes=2, batch_size=32, workers=1),
-}
+    # Issue 18's writing target at the training-seed level: 8 seeds per arm (the seed-level issue's headline count),
+    # each model at its held-out plateau (the default preset's fixed 4000 steps would favour the faster learner).
+    "pi_seeds": Preset(seeds=tuple(range(8)), pi_only=True, n_val_per_letter=10,
+                       plateau=Plateau(eval_every=500, patience=4, min_steps=2000, max_steps=40000)),
+    "pi_tiny": Preset(letters=("a", "o"), n_per_letter=2, n_episodes=2, batch_size=32, workers=1, seeds=(0, 1),
+                      pi_only=True, n_val_per_letter=1, plateau=Plateau(eval_every=5, patience=1, min_steps=5,
+                                                                        max_steps=10)),
+}  # fmt: skip
+
+
+def models(preset: Preset) -> dict[str, tuple[str, int]]:
+    """The preset's models by name → (policy, training seed); with several seeds a name ends with " s<seed>" (one
+    seed keeps the policy's name: the default preset's committed results.json)."""
+    policies = PI_POLICIES if preset.pi_only else {**POLICIES, **PI_POLICIES}
+    if preset.seeds == (0,):
+        return {name: (name, 0) for name in policies}
+    return {f"{name} s{seed}": (name, seed) for name in policies for seed in preset.seeds}
 
 
 def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launcher: str = "local") -> dict[str, Any]:
@@ -75,12 +103,20 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
     datasets.disable_progress_bars()
     torch.set_num_threads(1)  # the machine is shared; one core for this job
     work = work_dir / preset_name
-    shutil.rmtree(work, ignore_errors=True)
-    data = work / "data"
+    # The letters are rewritten (the writer needs a fresh folder; generation is seeded, so they are the same letters);
+    # finished models are kept, and a rerun reuses those trained from the same job (`jobs.reusable`).
+    data, val = work / "data", None
+    shutil.rmtree(data, ignore_errors=True)
     letters.write_letters_dataset(data, REPO_ID, preset.letters, preset.n_per_letter, seed=0, progress=False)
-    jobs = [TrainJob(head, {**MODEL, **extra}, REPO_ID, data, work / name, 0, preset.batch_size, preset.steps)
-            for name, (head, extra) in {**POLICIES, **PI_POLICIES}.items()]  # fmt: skip
-    paths = dict(zip({**POLICIES, **PI_POLICIES}, train_all(jobs, preset.workers, launcher), strict=True))
+    if preset.n_val_per_letter:
+        val = work / "val"
+        shutil.rmtree(val, ignore_errors=True)
+        letters.write_letters_dataset(val, REPO_ID, preset.letters, preset.n_val_per_letter, VAL_SEED, progress=False)
+    named, policies = models(preset), {**POLICIES, **PI_POLICIES}
+    jobs = [TrainJob(policies[policy][0], {**MODEL, **policies[policy][1]}, REPO_ID, data, work / name, seed,
+                     preset.batch_size, preset.steps, plateau=preset.plateau, val_root=val)
+            for name, (policy, seed) in named.items()]  # fmt: skip
+    paths = dict(zip(named, train_all(jobs, preset.workers, launcher), strict=True))
     results = {
         letter: evaluate_latent_frechet(
             list(paths.values()),
@@ -105,6 +141,9 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
     meta = provenance(command, start, ("lerobot_latentfb",))
     result = {"benchmark": "writing", "preset": preset_name, "preset_config": asdict(preset), **meta,
               "latentfb_overrides": EARLIER_LATENTFB, "model": MODEL, "results": results, "skills": skills}  # fmt: skip
+    if preset.plateau is not None:
+        result["training"] = {name: training_summary(path.parent) for name, path in paths.items()}
+        result["policy_of"] = {name: policy for name, (policy, _) in named.items()}
     return save(result, output_dir)
 
 
@@ -118,6 +157,8 @@ def skills_per_letter(path: Path, dataset: LeRobotDataset) -> dict[str, int]:
 
 def write_report(result: dict[str, Any], output_dir: Path) -> Path:
     p = result["preset_config"]
+    if p.get("pi_only"):  # results.json files from before the field have all four policies
+        return write_pi_seeds_report(result, output_dir)
     lines = [
         "# Writing benchmark: MDN vs LatentFB on synthetic letters (§IV-E, §IV-F)",
         "",
@@ -291,6 +332,97 @@ def pi_lines(results: dict[str, dict], n_episodes: int) -> list[str]:
             "single models is anecdotal, not a seed-level verdict", ""]  # fmt: skip
 
 
+# The seed-level scores of `--preset=pi_seeds`: (name, per-letter score of one model, higher is better, bounds of a
+# difference). The Fréchet rows are issue 18's writing target; success at σ = 0 says whether either arm writes.
+PI_METRICS = (
+    ("success σ=0", lambda r: r["observation"]["success"][0], True, (-1.0, 1.0)),
+    (f"last-step Fréchet obs σ={OBS_SCALES[-1]:g}", lambda r: r["observation"]["frechet_final"][-1]
+     / r["demo_latent_variance"], False, (-np.inf, np.inf)),
+    (f"last-step Fréchet plant σ={PLANT_SCALES[-1]:g}", lambda r: r["plant"]["frechet_final"][-1]
+     / r["demo_latent_variance"], False, (-np.inf, np.inf)),
+)  # fmt: skip
+
+
+def seed_scores(result: dict[str, Any], policy: str, metric) -> np.ndarray:
+    """(training seeds, letters): `metric` of each of `policy`'s models on each letter."""
+    names = [name for name, p in result["policy_of"].items() if p == policy]
+    return np.array([[metric(r["policies"][n]) for r in result["results"].values()] for n in names], dtype=np.float64)
+
+
+def write_pi_seeds_report(result: dict[str, Any], output_dir: Path) -> Path:
+    """`--preset=pi_seeds`: each model's scores, then PI − P at the training-seed level (`paired.crossed_interval`
+    over the seeds × letters table, the letters in place of episode seeds) and issue 18's writing targets."""
+    p, results, training = result["preset_config"], result["results"], result["training"]
+    capped = [name for name, t in training.items() if t["plateau_step"] is None]
+    plateau = p["plateau"]
+    lines = [
+        "# Writing benchmark: the latent PI controller vs the P law, at the training-seed level (issue 18)", "",
+        *header(result), "",
+        f"Data: synthetic letters {', '.join(p['letters'])} ({p['n_per_letter']} samples each, generator seed 0; "
+        f"`datasets/letters.py`). Held-out letters for the plateau: {p['n_val_per_letter']} per letter, generator "
+        f"seed {VAL_SEED}. Arms: LatentFB with the P law and with the PI controller, both reading one frame per step "
+        f"(`controller=pi` takes its window from the integral), otherwise as the default preset's LatentFB "
+        f"({MODEL['n_skills']} skills, latent {MODEL['latent_dim']}, loss weights {result['latentfb_overrides']}, "
+        f"deterministic execution). Training seeds {list(p['seeds'])} per arm, batch {p['batch_size']}, each to its "
+        f"held-out plateau (a check every {plateau['eval_every']} steps, patience {plateau['patience']}, at least "
+        f"{plateau['min_steps']}, cap {plateau['max_steps']}). Eval: `--env.type=writing`, {p['n_episodes']} episodes "
+        f"per letter and σ, seeds {EVAL_SEED}+, the same for every model. Fréchet: the last step's latent Fréchet "
+        "distance ÷ tr Σ of the model's own demo latents (the default preset's report says how it is computed).", "",
+        "## Training", "",
+        f"{len(training) - len(capped)} of {len(training)} models stopped at their held-out plateau"
+        + (f"; at the cap: {', '.join(capped)}." if capped else "."), "",
+        "| model | plateau step | kept step | steps trained |", "|---|---|---|---|",
+        *[f"| {n} | {t['plateau_step'] if t['plateau_step'] is not None else 'cap'} | {t['kept_step']} | {t['steps']} |"
+          for n, t in training.items()], "",
+        "## Each model (mean over letters)", "",
+        "| model | " + " | ".join(name for name, *_ in PI_METRICS) + " |", "|---|" + "---|" * len(PI_METRICS),
+    ]  # fmt: skip
+    for name in result["policy_of"]:
+        cells = [np.mean([metric(r["policies"][name]) for r in results.values()]) for _, metric, *_ in PI_METRICS]
+        lines.append(f"| {name} | {100 * cells[0]:.0f}% | " + " | ".join(f"{c:.3g}" for c in cells[1:]) + " |")
+    lines += ["", "## PI − P at the training-seed level", "",
+              "95% intervals of the mean difference over the seeds × letters table (`paired.crossed_interval`: the "
+              "two arms' seed spreads add, the letters are shared), so the seed-to-seed spread sets the width.", "",
+              "| score | P | PI | PI − P | verdict (PI against P) |", "|---|---|---|---|---|"]  # fmt: skip
+    found = {}
+    for name, metric, higher, bounds in PI_METRICS:
+        a, b = seed_scores(result, P1, metric), seed_scores(result, PI1, metric)
+        d = crossed_interval(b, a, bounds=bounds)
+        found[name] = {**d, "verdict": verdict(d["low"], d["high"], higher)}
+        low, high = ("—", "—") if d["low"] is None else (f"{d['low']:+.3g}", f"{d['high']:+.3g}")
+        lines.append(
+            f"| {name} | {a.mean():.3g} | {b.mean():.3g} | {d['mean']:+.3g} [{low}, {high}] | "
+            f"{verdict_of(found[name], bool(capped))} |"
+        )
+    lines += ["", "## Targets (issue 18, writing; computed)", ""]
+    for name, *_ in PI_METRICS[1:]:
+        d = found[name]
+        ok = d["mean"] <= 0 and d["verdict"] != "worse"
+        lines.append(
+            f"- PI's {name} ≤ P's (read as: the difference is ≤ 0 and not detectably positive): "
+            f"{d['mean']:+.3g} → {target_verdict(ok, capped)}"
+        )
+    lines += ["", "![each model's last-step Fréchet](results.png)", ""]
+    plot_pi_seeds(result, output_dir / "results.png")
+    path = output_dir / "RESULTS.md"
+    path.write_text("\n".join(lines))
+    return path
+
+
+def plot_pi_seeds(result: dict[str, Any], path: Path) -> None:
+    """Each model's last-step relative Fréchet (mean over letters) per arm, one panel per noise sweep."""
+    fig, axes = plt.subplots(1, 2, figsize=(7, 3.4))
+    for ax, (name, metric, *_) in zip(axes, PI_METRICS[1:], strict=True):
+        for k, arm in enumerate((P1, PI1)):
+            values = seed_scores(result, arm, metric).mean(axis=1)
+            ax.scatter(np.full(len(values), k) + np.linspace(-0.1, 0.1, len(values)), values, color=f"C{k}")
+        ax.set(xticks=[0, 1], xticklabels=["P", "PI"], yscale="log", title=name, ylabel="Fréchet / tr Σ_demo")
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def plot(results: dict[str, dict], path: Path) -> None:
     """Relative latent Fréchet per time step at σ = 0 (dashed) and the largest σ, per letter and sweep."""
     fig, axes = plt.subplots(2, len(results), figsize=(3.2 * len(results), 5.5), sharex="col", squeeze=False)
@@ -312,11 +444,12 @@ def plot(results: dict[str, dict], path: Path) -> None:
     plt.close(fig)
 
 
+COMMITTED = {"default": Path("benchmarks/writing"), "pi_seeds": Path("benchmarks/writing/pi_seeds")}  # the reports
 BENCHMARK = Benchmark(
     presets=PRESETS,
     default_preset="default",
     run=run,
     write_report=write_report,
-    output_dir=lambda preset: Path("benchmarks/writing") if preset == "default" else Path("outputs/writing") / preset,
+    output_dir=lambda preset: COMMITTED.get(preset, Path("outputs/writing") / preset),
     work_dir=Path("outputs/bench/writing"),
 )
