@@ -103,7 +103,9 @@ def test_the_writing_pi_seeds_pipeline_compares_p_and_pi_at_the_seed_level(tmp_p
     assert all(t["steps"] <= 10 for t in result["training"].values())  # pi_tiny's plateau cap
     md = (out / "RESULTS.md").read_text()
     assert "## PI − P at the training-seed level" in md and (out / "results.png").is_file()
-    assert md.count("- PI's last-step Fréchet") == 2 and "a model stopped at the step cap" in md  # tiny: the 10-step cap
+    assert (
+        md.count("- PI's last-step Fréchet") == 2 and "a model stopped at the step cap" in md
+    )  # tiny: the 10-step cap
     assert "## Task completion" not in md  # not the four-policy report
     main([*args, "--report_only=true"])
     assert [line for line in (out / "RESULTS.md").read_text().splitlines() if line.startswith("|")] == [

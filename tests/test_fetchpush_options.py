@@ -10,6 +10,7 @@ from lerobot_latentfb.benchmarks import fetchpush_options
 from lerobot_latentfb.benchmarks.core import SELECTION_SEED, TUNING_SEED
 from lerobot_latentfb.benchmarks.fetchpush_arms import settings_for
 from lerobot_latentfb.benchmarks.fetchpush_options import PRESETS
+from lerobot_latentfb.evaluation.paired import auc_of_curves
 from lerobot_latentfb.reports.options_report import EXPERT, PI, P, comparisons, targets
 from lerobot_latentfb.scripts.bench import main
 
@@ -75,12 +76,16 @@ def test_tiny_ema_preset_decides_on_tuning_seeds_and_episodes(tmp_path, capsys):
     for name, chosen in result["selection"].items():
         assert chosen["steps"] == [5, 10] and chosen["chosen_step"] in (5, 10) and len(chosen["auc"]) == 2
         assert chosen["checkpoint"].endswith(f"{name}/snapshots/step_{chosen['chosen_step']}")
+        # success per σ of every snapshot, whose AUC is the score (a collapse that only noise shows is visible)
+        assert [len(r) for r in chosen["success_per_scale"]] == [len(chosen["scales"])] * 2
+        assert chosen["auc"] == pytest.approx([auc_of_curves(chosen["scales"], r) for r in chosen["success_per_scale"]])
     decays = {json.loads((tmp_path / "work" / "n8_dart0.3" / "train" / name / "pretrained_model" /
                           "config.json").read_text())["ema_decay"] for name in result["training"]}  # fmt: skip
     assert decays == {0.0, 0.9}
     md = (out / "RESULTS.md").read_text()
     assert "vs LatentFB-EMA, LatentFB+closed-loop" in md and "## Targets (issue 17)" in md and "TUNING episodes" in md
     assert "## Closed-loop checkpoint selection" in md and (out / "curves.png").is_file()
+    assert "Selection success at σ = 0 and at σ = 0.3 (%)" in md
     capsys.readouterr()
 
 

@@ -231,7 +231,8 @@ def closed_loop_selection(run_dir: Path, env: EnvConfig, scales: tuple[float, ..
     """Closed-loop checkpoint selection: every snapshot of a finished run (`TrainJob.snapshot_every`) swept on episodes
     `seed` … (`robustness`, cached in `out`); the one with the highest robustness AUC is chosen, or with one σ in
     `scales` (no AUC) the highest success there (a tie: the earliest). Returns the snapshots' steps, their scores (AUC
-    or success) under `criterion`, the chosen step and its checkpoint folder."""
+    or success) under `criterion`, each snapshot's success per σ (`success_per_scale`: a collapse that only noise shows
+    is visible there), the chosen step and its checkpoint folder."""
     snapshots = sorted((run_dir / "snapshots").glob("step_*"), key=lambda p: int(p.name.removeprefix("step_")))
     if not snapshots:
         raise LatentFBError(str(run_dir / "snapshots"), "the run's snapshots (step_<n> folders)", "none",
@@ -245,7 +246,8 @@ def closed_loop_selection(run_dir: Path, env: EnvConfig, scales: tuple[float, ..
     best = int(np.argmax(scores))
     steps = [int(p.name.removeprefix("step_")) for p in snapshots]
     return {"steps": steps, key: scores, "criterion": criterion, "chosen_step": steps[best],
-            "checkpoint": str(snapshots[best])}  # fmt: skip
+            "checkpoint": str(snapshots[best]), "scales": list(scales),
+            "success_per_scale": [policy["success"] for policy in policies]}  # fmt: skip
 
 
 def skill_table(ckpt: Path, repo_id: str, val_root: Path) -> dict[str, Any]:

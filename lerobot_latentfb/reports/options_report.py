@@ -187,6 +187,21 @@ def selection_lines(result: dict[str, Any]) -> list[str]:
         every = " ".join(f"{100 * a:.0f}" for a in chosen["auc"])
         lines.append(f"| {name} | {t['steps']} | {t['kept_step']} | {chosen['chosen_step']} | "
                      f"{100 * max(chosen['auc']):.1f} | {every} |")  # fmt: skip
+    return [*lines, "", *noise_lines(result["selection"])]
+
+
+def noise_lines(selection: dict[str, dict[str, Any]]) -> list[str]:
+    """Each model's selection success without noise and at the largest σ, every snapshot: whether a collapse shows
+    without noise too, or only under it (selection files from before `success_per_scale` have none)."""
+    if not all("success_per_scale" in chosen for chosen in selection.values()):
+        return []
+    top = next(iter(selection.values()))["scales"][-1]
+    lines = [f"Selection success at σ = 0 and at σ = {top:g} (%), every snapshot in step order:", "",
+             f"| model | σ = 0 | σ = {top:g} |", "|---|---|---|"]  # fmt: skip
+    for name, chosen in selection.items():
+        rows = chosen["success_per_scale"]
+        lines.append(f"| {name} | {' '.join(f'{100 * r[0]:.0f}' for r in rows)} | "
+                     f"{' '.join(f'{100 * r[-1]:.0f}' for r in rows)} |")  # fmt: skip
     return [*lines, ""]
 
 
