@@ -38,11 +38,11 @@ HEAD_DEFAULTS = {
     # where 5.3 was (and lost on the eval seeds, STUDY.md (d)): lr 1e-3 and Algorithm 1's argmax skill.
     "mdn_fb": {"optimizer_lr": 1e-3, "hidden_dims": (256, 256), "recon_weight": 1.0, "kl_z_weight": 1.0,
                "sample_latent": False, "sample_action": False, "skill_persistence": 0.0},
-    # NOT yet under the rule, which gives lr 1e-3 (3e-4: +7.0, 7.6 detectable) and the mean action (sampling: +1.0,
-    # 6.1 detectable): the committed demo models (benchmarks/fetchpush/demo_models) are the quick benchmark's
-    # MDN(20) at these settings, and `make demo` would stop showing the benchmark's own arm until they are retrained.
-    "mdn": {"optimizer_lr": 3e-4, "hidden_dims": (256, 256), "recon_weight": 1.0, "kl_z_weight": 1.0,
-            "sample_latent": False, "sample_action": True, "skill_persistence": 0.0},
+    # The rule resets both earlier picks too: lr 3e-4 won by +7.0 where 7.6 was detectable, the sampled action by +1.0
+    # where 6.1 was: lr 1e-3 and Algorithm 1's mean action. Results made before (the quick benchmark, the committed
+    # demo models, LASA, MT10, segmentation, peers) ran MDN at lr 3e-4 with the sampled action; `make demo` says so.
+    "mdn": {"optimizer_lr": 1e-3, "hidden_dims": (256, 256), "recon_weight": 1.0, "kl_z_weight": 1.0,
+            "sample_latent": False, "sample_action": False, "skill_persistence": 0.0},
     # The rule resets 512×512 (+16.7 where 17.4 was detectable) to 256×256; lr 1e-3.
     "bc": {"optimizer_lr": 1e-3, "hidden_dims": (256, 256), "recon_weight": 1.0, "kl_z_weight": 1.0,
            "sample_latent": False, "sample_action": False, "skill_persistence": 0.0},

@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -30,7 +31,7 @@ def test_plan_shares_identical_runs_between_experiments():
     )
     assert len(unique) == 9 * 3  # per seed: 4 skills + (bc 25/100, mdn10 25, latentfb20 25) + mdn20, mdn_fb20
     # The ablation's models are the study's (one protocol, one label): quick finds them in the shared cache.
-    assert bench.Run("mdn", 20, 1.0, 0).arm.label == "mdn_dart_optimizer_lr=0.0003+sample_action=True"
+    assert bench.Run("mdn", 20, 1.0, 0).arm.label == "mdn_dart"  # MDN at the study's starting point (the rule)
     assert bench.Run("bc", 1, 0.25, 0).arm.label == "bc_dart_f25"  # BC at the study's starting point (the rule)
     assert bench.PRESETS["quick"].protocol == study.PRESETS["study"].protocol
 
@@ -117,16 +118,27 @@ def test_the_demo_evaluates_the_exported_models_as_their_benchmark_did(tiny_demo
     seeds, σ grid and noise reference), a live model is trained and reported apart, and capped models get no
     verdict."""
     made_dir, made = tiny_demo_models
-    models = made_dir / "models"
-    assert {p.name for p in (models / "checkpoints").iterdir()} == {*made["runs"], "noise_reference"}
+    assert {p.name for p in (made_dir / "models" / "checkpoints").iterdir()} == {*made["runs"], "noise_reference"}
+    # As if MDN's shipped lr had changed since the models were made: the demo labels them with their own settings.
+    models = tmp_path / "models"
+    shutil.copytree(made_dir / "models", models)
+    earlier = json.loads((models / "results.json").read_text())
+    earlier["head_defaults"]["mdn"]["optimizer_lr"] = 0.123
+    (models / "results.json").write_text(json.dumps(earlier))
     live = dataclasses.replace(TINY_DEMO, n_demos=4, export_checkpoints=False)
     demo = bench.run_demo("demo", tmp_path / "demo", tmp_path / "work", "pytest", preset=live, models=models)
     for name, run in made["runs"].items():
         assert demo["runs"][name]["episode_success"] == run["episode_success"], name
         assert demo["runs"][name]["plateau_step"] == run["plateau_step"]
+        assert demo["runs"][name]["arm"] == run["arm"]
+    assert demo["head_defaults"]["mdn"]["optimizer_lr"] == 0.123 and demo["defaults_changed_since"] == {
+        "mdn": ["optimizer_lr"]
+    }
     assert demo["expert"] == made["expert"] and demo["models_made_by"]["command"] == "pytest"
     md = write_results(demo, tmp_path / "demo").read_text()
     assert "## Trained live: latentfb_C20_f100_s0 on" in md and "compared with nothing" in md
+    assert "**MDN's shipped defaults changed since these models were made** (in optimizer_lr)" in md
+    assert "optimizer_lr=0.123" in md  # the settings line: the models' own
     capped = [name for name, run in made["runs"].items() if run["plateau_step"] is None]
     assert capped and "none: a model stopped at the step cap" in md  # the tiny cap stops them
     assert "better" not in md.split("## Trained live")[0].split("| LatentFB(20) |")[1].split("\n")[0]

@@ -207,7 +207,8 @@ def test_default_config_is_the_papers_fetchpush_architecture_with_each_heads_tun
     assert (lfb.recon_weight, lfb.kl_z_weight, lfb.sample_latent, lfb.optimizer_lr) == (0.1, 0.1, True, 1e-3)
     assert LatentFBConfig(head="bc").hidden_dims == (256, 256)  # the tuning rule reset 512×512 (a tie)
     assert LatentFBConfig(head="mdn_fb").skill_persistence == 0.0  # the rule: Algorithm 1's argmax, not persistence
-    assert LatentFBConfig(head="mdn").sample_action  # not yet under the rule (the committed demo models)
+    mdn = LatentFBConfig(head="mdn")  # the rule reset lr 3e-4 and the sampled action (ties): Algorithm 1's mean
+    assert (mdn.optimizer_lr, mdn.sample_action) == (1e-3, False)
     # An explicit value wins, also from the command line (draccus parses the optional fields).
     paper = draccus.parse(LatentFBConfig, args=["--head=latentfb", "--recon_weight=1.0", "--sample_latent=false",
                                                 "--optimizer_lr=1e-4", "--hidden_dims=[64,64]"])  # fmt: skip
@@ -219,8 +220,8 @@ def test_head_defaults_are_saved_resolved_in_config_json(tmp_path):
     policy = small_policy("mdn", sample_action=None, optimizer_lr=None)  # take mdn's defaults
     policy.save_pretrained(tmp_path)
     saved = json.loads((tmp_path / "config.json").read_text())
-    assert saved["sample_action"] is True and saved["optimizer_lr"] == 3e-4  # no None: reloads identically
-    assert LatentFBPolicy.from_pretrained(tmp_path).config.sample_action is True
+    assert saved["sample_action"] is False and saved["optimizer_lr"] == 1e-3  # no None: reloads identically
+    assert LatentFBPolicy.from_pretrained(tmp_path).config.sample_action is False
 
 
 def test_history_encoder_trains_on_sequences_and_queues_observations_at_inference():

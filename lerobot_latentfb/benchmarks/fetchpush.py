@@ -255,10 +255,18 @@ def run_demo(preset_name: str, output_dir: Path, work_dir: Path, command: str, l
     result = assemble(preset_name, preset, command, start, experiments, per_run, evaluated[-1], training,
                       made["n_train_episodes"], train_seconds)  # fmt: skip
     live = per_run["live_" + live_run.name]
+    # The committed models' settings, not today's HEAD_DEFAULTS: the defaults may have changed since they were made,
+    # and a row must say what its model was trained and executed with.
+    today = json.loads(json.dumps(result["head_defaults"]))  # tuples as results.json writes them
+    result["head_defaults"] = made["head_defaults"]
+    for name in made["runs"]:
+        result["runs"][name]["arm"] = made["runs"][name]["arm"]
     result.update({
         # the committed models were trained under demo_models' settings: the report's data and training lines
         "preset_config": made["preset_config"], "live_preset_config": asdict(preset),
         "models_made_by": {k: made[k] for k in ("command", "commit", "machine")},
+        "defaults_changed_since": {h: sorted(k for k, v in d.items() if today[h].get(k) != v)
+                                   for h, d in made["head_defaults"].items() if d != today[h]},
         "live": {"name": live_run.name, "arm": live_run.arm.label, "n_train_episodes": n_live,
                  **{k: live[k] for k in RUN_KEYS}, **training_summary(live_root / "train" / live_run.name)},
     })  # fmt: skip

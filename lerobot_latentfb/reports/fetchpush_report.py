@@ -164,7 +164,10 @@ def demo_lines(result: dict[str, Any]) -> list[str]:
     return [f"- models: the quick benchmark's LatentFB(20) and MDN(20), every training seed, trained under its "
             f"protocol by `{made['command']}` at commit {made['commit']} and committed in "
             "`benchmarks/fetchpush/demo_models/checkpoints/`; evaluated here on the quick benchmark's episode seeds, "
-            "σ grid and noise reference, so their rows are the benchmark's"]  # fmt: skip
+            "σ grid and noise reference, so their rows are the benchmark's"] + [
+        f"- **{NAMES[h]}'s shipped defaults changed since these models were made** (in {', '.join(keys)}): its "
+        "rows are the committed models at the settings below, not today's defaults; `--preset=demo_models` "
+        "retrains them" for h, keys in result.get("defaults_changed_since", {}).items()]  # fmt: skip
 
 
 def live_lines(result: dict[str, Any]) -> list[str]:
@@ -207,8 +210,8 @@ def write_results(result: dict[str, Any], output_dir: Path) -> Path:
         f"- training: `training.train_in_memory` (lerobot-train's policy, processors, optimizer preset and "
         f"checkpoint format), batch {p['batch_size']}, training seeds {list(p['seeds'])}, until the held-out "
         f"plateau (`training.Plateau` {p['plateau']}): {convergence(result)}",
-        f"- settings: each head at its shipped defaults (`configuration_latentfb.HEAD_DEFAULTS`, chosen on the "
-        f"study's tuning seeds): {head_settings(result)}",
+        f"- settings: each head at its shipped defaults when the models were trained "
+        f"(`configuration_latentfb.HEAD_DEFAULTS`, chosen on the study's tuning seeds): {head_settings(result)}",
         "- cells: success at σ=0 / robustness AUC over σ ∈ "
         f"{result['noise_scales']}, in %, mean ± sample SD (ddof = 1) over training seeds",
     ]
