@@ -82,6 +82,31 @@ def test_tiny_benchmark_writes_results_tables_and_plots(tmp_path):
     assert (out / "robustness.png").is_file() and (out / "ablation.png").is_file()
 
 
+@pytest.mark.slow
+def test_the_headline_compares_every_head_at_its_defaults_at_the_seed_level(tmp_path):
+    """Issue 17 §4's headline at a tiny size: the four heads at their shipped defaults, two training seeds each,
+    seed-level comparisons against MDN(20), and the issue's targets (here every model is capped: no verdicts)."""
+    tiny = dataclasses.replace(bench.PRESETS["headline"], n_demos=6, seeds=(0, 1), noise_scales=(0.0, 0.3),
+                               n_eval_episodes=2, val_fraction=0.25, batch_size=32, workers=1,
+                               plateau=Plateau(eval_every=10, patience=1, min_steps=10, max_steps=20))  # fmt: skip
+    out = tmp_path / "results"
+    result = bench.run_benchmark("headline", out, tmp_path / "work", "pytest", preset=tiny)
+    assert set(result["tables"]) == {"headline"} and set(result["tables"]["headline"]) == {
+        "latentfb", "mdn_fb", "mdn", "bc"
+    }  # fmt: skip
+    models = ("latentfb_C20_f100", "mdn_fb_C20_f100", "mdn_C20_f100", "bc_C1_f100")
+    assert sorted(result["runs"]) == sorted(f"{m}_s{s}" for m in models for s in (0, 1))
+    assert result["runs"]["mdn_C20_f100_s0"]["arm"] == "mdn_dart"  # MDN at its rule-derived defaults
+    md = write_results(result, out).read_text()
+    section = md.split("## Every head at its shipped defaults, 2 training seeds each")[1].split("## Targets")[0]
+    assert all(f"| {label} | 2 |" in section for label in ("LatentFB(20)", "MDN+FB(20)", "BC"))
+    assert "| MDN(20) | 2 |" in section and "reference" in section
+    assert "- LatentFB(20) training-seed SD of the AUC ≤ 3 points: " in md and "- moonshot: LatentFB(20) AUC" in md
+    assert "AUC LatentFB(20) − MDN+FB(20) ≥ +0 points" in md and "AUC LatentFB(20) − MDN(20) ≥ +5 points" in md
+    assert md.split("## Targets")[1].count("none: a model stopped at the step cap") == 3  # the tiny cap stops all
+    assert (out / "robustness.png").is_file()
+
+
 TINY_DEMO = bench.Preset(
     n_demos=6, skills_grid=(), fractions=(), seeds=(0,), noise_scales=(0.0, 0.3), n_eval_episodes=2,
     experiments=("demo",), val_fraction=0.25, batch_size=32, export_checkpoints=True, workers=1,

@@ -100,6 +100,12 @@ PRESETS = {
     # models: training is deterministic) and committed as small checkpoints for the demo.
     "demo_models": Preset(1000, (), (), (0, 1, 2), QUICK_SCALES, 100, ("demo",), export_checkpoints=True),
     "quick": Preset(1000, (10, 20), (0.25, 1.0), (0, 1, 2), QUICK_SCALES, 100),
+    # Issue 17 §4's headline: every head at its shipped defaults (C = 20; BC), 8 training seeds each (the seed-level
+    # issue's count for a headline claim), to the held-out plateau under the reliability runs' 80000-step cap (40000
+    # stopped a third of quick's models), on quick's eval episodes. Its protocol is the reliability presets', so it
+    # shares their cache root (their DART demos; their models are tuning seeds 10-17, these are 0-7).
+    "headline": Preset(1000, (), (), tuple(range(8)), QUICK_SCALES, 100, ("headline",),
+                       plateau=Plateau(max_steps=80000)),
     "full": Preset(2000, (5, 10, 20, 100), (0.25, 0.5, 0.75, 1.0), (0, 1, 2, 3, 4), PAPER_SCALES, 100),
 }  # fmt: skip
 
@@ -121,6 +127,9 @@ def plan(preset: Preset) -> dict[str, list[Run]]:
             )
         if "ablation" in preset.experiments:
             runs.setdefault("ablation", []).extend(Run(h, 20, 1.0, seed) for h in ("mdn", "mdn_fb", "latentfb"))
+        if "headline" in preset.experiments:
+            heads = [Run(h, 20, 1.0, seed) for h in ("latentfb", "mdn_fb", "mdn")]
+            runs.setdefault("headline", []).extend([*heads, Run("bc", 1, 1.0, seed)])
     return runs
 
 
@@ -188,7 +197,7 @@ def assemble(preset_name: str, preset: Preset, command: str, start: dict[str, An
     """results.json's content: per run its outcomes and training summary, the tables over training seeds."""
     unique = unique_runs(experiments)
     label = {"skills": lambda r: (r.head, r.n_skills), "fractions": lambda r: (r.head, r.fraction),
-             "ablation": lambda r: r.head, "demo": lambda r: r.head}  # fmt: skip
+             "ablation": lambda r: r.head, "demo": lambda r: r.head, "headline": lambda r: r.head}  # fmt: skip
     tables = {exp: aggregate(runs, per_run, label[exp]) for exp, runs in experiments.items()}
     return {
         "preset": preset_name, "preset_config": asdict(preset), **provenance(command, start),

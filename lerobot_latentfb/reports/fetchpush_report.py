@@ -77,11 +77,22 @@ def targets(result: dict[str, Any]) -> list[str]:
     t = result["tables"]
     lines = []
     full = t.get("fractions", {})
-    lfb = full.get("latentfb/1.0") or t.get("demo", {}).get("latentfb")
+    lfb = full.get("latentfb/1.0") or t.get("demo", {}).get("latentfb") or t.get("headline", {}).get("latentfb")
     if lfb:
         s0 = lfb["success0"][0]
         lines.append(f"- LatentFB(20) success at σ=0 ≥ 95%: {100 * s0:.1f}% → {'met' if s0 >= 0.95 else 'NOT met'}")
+    if "headline" in t:  # issue 17's targets: the seed spread, and the gaps at the seed level
+        sd = lfb["auc"][1]
+        capped = any(r.get("plateau_step") is None for name, r in result["runs"].items() if name.startswith("latentfb"))
+        told = CAPPED if capped else "met" if sd is not None and sd <= 0.03 else "NOT met"
+        shown = "— (one seed)" if sd is None else f"{100 * sd:.1f}"
+        lines.append(f"- LatentFB(20) training-seed SD of the AUC ≤ 3 points: {shown} → {told}")
+        lines.append(f"- moonshot: LatentFB(20) AUC ≥ 90: {100 * lfb['auc'][0]:.1f} → "
+                     f"{'met' if lfb['auc'][0] >= 0.9 else 'NOT met'}")  # fmt: skip
     pairs = [("LatentFB(20) − MDN(20)", "latentfb_C20_", "mdn_C20_", 0.08)] if "demo" in t else [
+        ("LatentFB(20) − MDN+FB(20)", "latentfb_C20_f100", "mdn_fb_C20_f100", 0.0),
+        ("LatentFB(20) − MDN(20)", "latentfb_C20_f100", "mdn_C20_f100", 0.05),
+    ] if "headline" in t else [
         ("LatentFB(20) − MDN(10)", "latentfb_C20_f100", "mdn_C10_f100", 0.08),
         ("LatentFB(20) − BC", "latentfb_C20_f100", "bc_C1_f100", 0.08),
         ("LatentFB(20) − MDN+FB(20)", "latentfb_C20_f100", "mdn_fb_C20_f100", 0.0),
@@ -259,6 +270,12 @@ def write_results(result: dict[str, Any], output_dir: Path) -> Path:
         lines += paired_lines(result, {NAMES[h]: f"{h}_C20_f100" for h in ("mdn", "mdn_fb", "latentfb")}, "MDN")
         plot_curves(result, {NAMES[h]: f"{h}_C20_f100" for h in ("mdn", "mdn_fb", "latentfb")},
                     output_dir / "ablation.png", "FetchPush ablation (20 skills)")  # fmt: skip
+    if "headline" in t:
+        heads = {"LatentFB(20)": "latentfb_C20_f100", "MDN+FB(20)": "mdn_fb_C20_f100", "MDN(20)": "mdn_C20_f100",
+                 "BC": "bc_C1_f100"}  # fmt: skip
+        lines += [f"## Every head at its shipped defaults, {len(p['seeds'])} training seeds each", "",
+                  *paired_lines(result, heads, "MDN(20)")]  # fmt: skip
+        plot_curves(result, heads, output_dir / "robustness.png", "FetchPush: success vs observation noise")
     lines += ["## Targets (from the issue; computed, not typed)", "", *targets(result), ""]
     path = output_dir / "RESULTS.md"
     path.write_text("\n".join(lines))
