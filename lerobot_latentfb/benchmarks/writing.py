@@ -24,7 +24,7 @@ import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_latentfb.benchmarks.core import DETERMINISTIC, EARLIER_LATENTFB, EVAL_SEED, Benchmark, save
-from lerobot_latentfb.benchmarks.jobs import TrainJob, train_all, training_summary
+from lerobot_latentfb.benchmarks.jobs import TrainJob, run_jobs, train_all, training_summary
 from lerobot_latentfb.datasets import letters
 from lerobot_latentfb.envs.writing import WritingEnvConfig
 from lerobot_latentfb.evaluation.latent_frechet import evaluate_latent_frechet
@@ -117,25 +117,10 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
                      preset.batch_size, preset.steps, plateau=preset.plateau, val_root=val)
             for name, (policy, seed) in named.items()]  # fmt: skip
     paths = dict(zip(named, train_all(jobs, preset.workers, launcher), strict=True))
-    results = {
-        letter: evaluate_latent_frechet(
-            list(paths.values()),
-            WritingEnvConfig(letter=letter),
-            REPO_ID,
-            data,
-            OBS_SCALES,
-            PLANT_SCALES,
-            policy_names=list(paths),
-            n_episodes=preset.n_episodes,
-            seed=EVAL_SEED,
-            noise_keys=["observation.state"],  # the pen position; the letter token stays clean
-            hold_demo_end=True,  # the letters end at rest (HOLD_STEPS), so holding their last latent is exact
-            batch_size=preset.n_episodes,
-            command=command,
-            progress=False,
-        )
-        for letter in preset.letters
-    }
+    calls = [(letter, list(paths.values()), list(paths), data, preset.n_episodes, command) for letter in preset.letters]
+    results = dict(
+        zip(preset.letters, run_jobs(letter_frechet, calls, preset.workers, launcher, "letters"), strict=True)
+    )
     dataset = LeRobotDataset(REPO_ID, root=data)
     skills = {name: skills_per_letter(path, dataset) for name, path in paths.items()}
     meta = provenance(command, start, ("lerobot_latentfb",))
@@ -145,6 +130,28 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
         result["training"] = {name: training_summary(path.parent) for name, path in paths.items()}
         result["policy_of"] = {name: policy for name, (policy, _) in named.items()}
     return save(result, output_dir)
+
+
+def letter_frechet(letter: str, paths: list[Path], names: list[str], data: Path, n_episodes: int,
+                   command: str) -> dict[str, Any]:  # fmt: skip
+    """Every policy's latent Fréchet curves on one letter (`evaluate_latent_frechet`): one job of `run_jobs`."""
+    torch.set_num_threads(1)
+    return evaluate_latent_frechet(
+        paths,
+        WritingEnvConfig(letter=letter),
+        REPO_ID,
+        data,
+        OBS_SCALES,
+        PLANT_SCALES,
+        policy_names=names,
+        n_episodes=n_episodes,
+        seed=EVAL_SEED,
+        noise_keys=["observation.state"],  # the pen position; the letter token stays clean
+        hold_demo_end=True,  # the letters end at rest (HOLD_STEPS), so holding their last latent is exact
+        batch_size=n_episodes,
+        command=command,
+        progress=False,
+    )
 
 
 def skills_per_letter(path: Path, dataset: LeRobotDataset) -> dict[str, int]:
