@@ -390,16 +390,20 @@ def write_pi_seeds_report(result: dict[str, Any], output_dir: Path) -> Path:
     lines += ["", "## PI − P at the training-seed level", "",
               "95% intervals of the mean difference over the seeds × letters table (`paired.crossed_interval`: the "
               "two arms' seed spreads add, the letters are shared), so the seed-to-seed spread sets the width.", "",
-              "| score | P | PI | PI − P | verdict (PI against P) |", "|---|---|---|---|---|"]  # fmt: skip
+              "The medians over models (each model's mean over letters) say whether a mean is one model's: a pen "
+              "that runs away under plant noise gives a Fréchet distance orders of magnitude above the others.", "",
+              "| score | P | PI | PI − P | verdict (PI against P) | median P / PI |",
+              "|---|---|---|---|---|---|"]  # fmt: skip
     found = {}
     for name, metric, higher, bounds in PI_METRICS:
         a, b = seed_scores(result, P1, metric), seed_scores(result, PI1, metric)
         d = crossed_interval(b, a, bounds=bounds)
         found[name] = {**d, "verdict": verdict(d["low"], d["high"], higher)}
         low, high = ("—", "—") if d["low"] is None else (f"{d['low']:+.3g}", f"{d['high']:+.3g}")
+        median = f"{np.median(a.mean(axis=1)):.3g} / {np.median(b.mean(axis=1)):.3g}"
         lines.append(
             f"| {name} | {a.mean():.3g} | {b.mean():.3g} | {d['mean']:+.3g} [{low}, {high}] | "
-            f"{verdict_of(found[name], bool(capped))} |"
+            f"{verdict_of(found[name], bool(capped))} | {median} |"
         )
     lines += ["", "## Targets (issue 18, writing; computed)", ""]
     for name, *_ in PI_METRICS[1:]:
