@@ -89,15 +89,20 @@ def targets(result: dict[str, Any]) -> list[str]:
         lines.append(f"- LatentFB(20) training-seed SD of the AUC ≤ 3 points: {shown} → {told}")
         lines.append(f"- moonshot: LatentFB(20) AUC ≥ 90: {100 * lfb['auc'][0]:.1f} → "
                      f"{'met' if lfb['auc'][0] >= 0.9 else 'NOT met'}")  # fmt: skip
-    pairs = [("LatentFB(20) − MDN(20)", "latentfb_C20_", "mdn_C20_", 0.08)] if "demo" in t else [
-        ("LatentFB(20) − MDN+FB(20)", "latentfb_C20_f100", "mdn_fb_C20_f100", 0.0),
-        ("LatentFB(20) − MDN(20)", "latentfb_C20_f100", "mdn_C20_f100", 0.05),
-    ] if "headline" in t else [
+    # Each experiment's gap targets (name, arm prefix, reference prefix, needed AUC gap); the first one this preset ran.
+    gaps = {
+        "demo": [("LatentFB(20) − MDN(20)", "latentfb_C20_", "mdn_C20_", 0.08)],
+        "headline": [
+            ("LatentFB(20) − MDN+FB(20)", "latentfb_C20_f100", "mdn_fb_C20_f100", 0.0),
+            ("LatentFB(20) − MDN(20)", "latentfb_C20_f100", "mdn_C20_f100", 0.05),
+        ],
+    }
+    pairs = next((gaps[e] for e in gaps if e in t), [
         ("LatentFB(20) − MDN(10)", "latentfb_C20_f100", "mdn_C10_f100", 0.08),
         ("LatentFB(20) − BC", "latentfb_C20_f100", "bc_C1_f100", 0.08),
         ("LatentFB(20) − MDN+FB(20)", "latentfb_C20_f100", "mdn_fb_C20_f100", 0.0),
         ("LatentFB − MDN at 25% data", "latentfb_C20_f25", "mdn_C10_f25", 0.10),
-    ]  # fmt: skip
+    ])  # fmt: skip
     lines += [line for name, arm, ref, need in pairs if (line := gap_target(result, name, arm, ref, need))]
     return lines
 
