@@ -5,8 +5,18 @@ import json
 import numpy as np
 import pytest
 
-from lerobot_latentfb.benchmarks.multitask import HEADS, PRESETS
+from lerobot_latentfb.benchmarks.multitask import HEADS, PRESETS, trained_models
 from lerobot_latentfb.scripts.bench import main
+
+
+def test_image_seeds_adds_bc_seeds_to_the_image_variants_models():
+    """Issue 17 §3's baseline trains BC on 3 seeds, and its other models are the image preset's (shared cache)."""
+    image, seeds = trained_models(PRESETS["image"]), trained_models(PRESETS["image_seeds"])
+    assert [m for m in seeds if m[1] == "bc"] == [("BC", "bc", s) for s in (0, 1, 2)]
+    assert [m for m in seeds if m[1] != "bc" or m[2] == 0] == image
+    assert {k: v for k, v in vars(PRESETS["image_seeds"]).items() if k != "reference_seeds"} == {
+        k: v for k, v in vars(PRESETS["image"]).items() if k != "reference_seeds"
+    }
 
 
 @pytest.mark.slow
@@ -49,4 +59,8 @@ def test_tiny_image_preset_trains_camera_policies_and_perturbs_the_camera(tmp_pa
     assert features["observation.image"]["shape"] == [3, 16, 16] and features["observation.state"]["shape"] == [4]
     md = (out / "RESULTS.md").read_text()
     assert "16² camera + 4-d agent_pos" in md and "Gaussian on observation.image" in md
+    # issue 17 §3's camera targets against BC: with one training seed per head they cannot be met
+    for target in ("LatentFB success at σ=0 ≥ BC − 5 points", "LatentFB AUC ≥ BC's"):
+        line = next(line for line in md.splitlines() if line.startswith(f"- {target}"))
+        assert "(1 training seed(s): the target needs ≥ 3 per head)" in line and "→ met" not in line, line
     capsys.readouterr()

@@ -17,7 +17,7 @@ C = 20 and the task table, trained to its held-out plateau. Episode seeds 300000
 """
 
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -50,7 +50,8 @@ class Preset:
     tasks: str = "mt10"  # --env.task of metaworld_state
     demos: int = 50  # training demos attempted per task (LIBERO-GOAL has 50 per task); failures are dropped
     held_out: int = 5  # held-out demos per task: the plateau and the skill statistics
-    seeds: tuple[int, ...] = (0, 1, 2)  # training seeds of LatentFB and MDN (BC, the reference row: the first)
+    seeds: tuple[int, ...] = (0, 1, 2)  # training seeds of LatentFB and MDN
+    reference_seeds: int = 1  # BC's training seeds: the first this many of `seeds` (1: BC is a reference row)
     # Evaluation episodes per task, training seed and σ: one vector-env batch. MetaWorld episodes run to LeRobot's
     # 500-step limit unless solved, and a batch runs until its slowest episode ends; 10 × 3 seeds gives 30 per
     # (head, task) and 300 per head pooled over the tasks, which is what the comparisons are made on.
@@ -73,17 +74,21 @@ class Preset:
                                        image_size=self.image_size, state=self.state)  # fmt: skip
 
 
+# The smaller image variant: LeRobot's metaworld observation (4-d agent_pos + the corner2 camera) at 64², with
+# the camera as the noisy sensor. Three tasks whose object positions vary per episode (the camera must see
+# them), 20 demos each, 150-step episodes (their experts finish in 66–89 on average, 93 at most) and a 20k cap
+# at batch 64: MuJoCo renders ~35 frames/s here and a small-CNN step takes ~50 ms, which sizes the rest.
+IMAGE = Preset(tasks="button-press-topdown-v3,drawer-open-v3,drawer-close-v3", demos=20, held_out=3, episode_length=150,
+               batch_size=64, image_size=64, state="agent_pos",
+               model={"vision_backbone": "small_cnn", "crop_shape": (56, 56)}, noise_keys=("observation.image",),
+               plateau=Plateau(eval_every=500, min_steps=2000, max_steps=20000))  # fmt: skip
 PRESETS = {
     "default": Preset(),  # the committed benchmarks/multitask results
-    # The smaller image variant: LeRobot's metaworld observation (4-d agent_pos + the corner2 camera) at 64², with
-    # the camera as the noisy sensor. Three tasks whose object positions vary per episode (the camera must see
-    # them), 20 demos each, 150-step episodes (their experts finish in 66–89 on average, 93 at most) and a 20k cap
-    # at batch 64: MuJoCo renders ~35 frames/s here and a small-CNN step takes ~50 ms, which sizes the rest.
-    "image": Preset(tasks="button-press-topdown-v3,drawer-open-v3,drawer-close-v3", demos=20, held_out=3,
-                    episode_length=150, batch_size=64, image_size=64, state="agent_pos",
-                    model={"vision_backbone": "small_cnn", "crop_shape": (56, 56)},
-                    noise_keys=("observation.image",),
-                    plateau=Plateau(eval_every=500, min_steps=2000, max_steps=20000)),
+    "image": IMAGE,
+    # Issue 17 §3's baseline: the image variant with BC at 3 training seeds too, so that LatentFB − BC has a
+    # seed-level interval (its target: success at σ=0 ≥ BC − 5 points and AUC ≥ BC's). Run it with the image
+    # preset's --work_dir: its LatentFB, MDN and BC_s0 models are the same jobs.
+    "image_seeds": replace(IMAGE, reference_seeds=3),
     # The pipeline in about a minute (tests): two tasks, a few training steps, 30-step episodes.
     "tiny": Preset(tasks="reach-v3,button-press-topdown-v3", demos=2, held_out=1, seeds=(0,), episodes=2,
                    scales=(0.0, 0.2), episode_length=30, batch_size=32, workers=1,
@@ -97,7 +102,17 @@ PRESETS = {
 
 
 # Where the presets with committed results write them (the others: outputs/multitask/<preset>).
-COMMITTED = {"default": Path("benchmarks/multitask"), "image": Path("benchmarks/multitask/image")}
+COMMITTED = {
+    "default": Path("benchmarks/multitask"),
+    "image": Path("benchmarks/multitask/image"),
+    "image_seeds": Path("benchmarks/multitask/image_seeds"),
+}
+
+
+def trained_models(preset: Preset) -> list[tuple[str, str, int]]:
+    """(row label, head, training seed) of every model, in report order; BC on its first `reference_seeds`."""
+    return [(label, head, seed) for label, head in HEADS.items()
+            for seed in preset.seeds[: preset.reference_seeds if head == "bc" else None]]  # fmt: skip
 
 
 def train_job(head: str, seed: int, train_root: Path, val_root: Path, preset: Preset, out: Path) -> TrainJob:
@@ -121,10 +136,7 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
     train_root, val_root = data / "train", data / "val"
     collect_demos(preset.env(), train_root, preset.demos, REPO_ID, TRAIN_SEED)
     collect_demos(preset.env(), val_root, preset.held_out, REPO_ID, VAL_SEED)
-    # BC is a reference row: one training seed (the comparison the targets ask about is LatentFB vs MDN)
-    models = [
-        (label, head, seed) for label, head in HEADS.items() for seed in preset.seeds[: 1 if head == "bc" else None]
-    ]
+    models = trained_models(preset)
     jobs = [train_job(head, seed, train_root, val_root, preset, data / "train_runs" / f"{label}_s{seed}")
             for label, head, seed in models]  # fmt: skip
     # What an earlier run of this command left (deterministic training, cached evaluations): the report says it, so

@@ -9,7 +9,7 @@ import numpy as np
 from lerobot_latentfb.evaluation.paired import compare, verdict
 from lerobot_latentfb.evaluation.stats import robustness_auc, wilson_interval
 from lerobot_latentfb.provenance import header, reuse_lines
-from lerobot_latentfb.reports.intervals import NOTE, detectable, difference, verdict_of
+from lerobot_latentfb.reports.intervals import NOTE, detectable, difference, target_verdict, verdict_of
 from lerobot_latentfb.reports.skill_table import skill_difference, table_iii_lines
 
 
@@ -88,7 +88,8 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
         "",
         *table_iii_lines(result["skills"]),
     ]
-    lines += ["", "## Targets (computed from the tables above)", *targets(means, comparison, result["skills"]), "",
+    lines += ["", "## Targets (computed from the tables above)", *targets(means, comparison, result["skills"]),
+              *(camera_targets(pooled, scales, result["training"]) if camera else []), "",
               "![skill usage per task](skill_usage.png)", ""]  # fmt: skip
     plot_usage(result["skills"], output_dir / "skill_usage.png")
     path = output_dir / "RESULTS.md"
@@ -132,6 +133,23 @@ def targets(means: dict[str, float], comparison: dict, skills: dict[str, Any]) -
         lines.append(f"- Table III direction, {what} than MDN: LatentFB − MDN {d['mean']:+.3f} {ci} (seed-level) → "
                      f"{met[d['mean'] > 0]} on the point estimate (the interval: {told})")  # fmt: skip
     return lines
+
+
+def camera_targets(pooled: dict[str, np.ndarray], scales: list[float], training: dict[str, Any]) -> list[str]:
+    """Issue 17 §3's camera targets, LatentFB against BC at the training-seed level: success at σ=0 ≥ BC − 5 points
+    and AUC ≥ BC's, on ≥ 3 training seeds per head (BC too: a BC of one seed has no seed term, so no interval);
+    no verdict where one of their models stopped at the step cap."""
+    d = compare({label: pooled[label] for label in ("LatentFB", "BC")}, scales, "BC")["comparisons"]["LatentFB"]
+    seeds = min(len(pooled["LatentFB"]), len(pooled["BC"]))
+    few = f" ({seeds} training seed(s): the target needs ≥ 3 per head)" if seeds < 3 else ""
+    capped = [n for n, t in training.items() if n.startswith(("LatentFB_", "BC_")) and t["plateau_step"] is None]
+    s0, auc = d["success"][0], d["auc"]
+    return [
+        f"- LatentFB success at σ=0 ≥ BC − 5 points: LatentFB − BC {difference(s0)} points → "
+        f"{target_verdict(s0['difference'] >= -0.05 and not few, capped)}{few}",
+        f"- LatentFB AUC ≥ BC's: LatentFB − BC {difference(auc)} → "
+        f"{target_verdict(auc['difference'] >= 0 and not few, capped)}{few}",
+    ]
 
 
 def plot_usage(skills: dict[str, Any], path: Path) -> None:
