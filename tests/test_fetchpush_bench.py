@@ -184,18 +184,22 @@ def test_a_cache_root_made_under_another_protocol_is_refused(tmp_path):
         open_cache(tmp_path, protocol)
 
 
-def test_the_committed_demo_models_are_quick_protocol_models_and_load():
-    """`make demo` evaluates benchmarks/fetchpush/demo_models: the quick benchmark's LatentFB(20) and MDN(20) arms,
-    every training seed, trained under its protocol (the same cache root), and they load and act here."""
+def test_the_committed_demo_models_are_headline_models_and_load():
+    """`make demo` evaluates benchmarks/fetchpush/demo_models: the headline's LatentFB(20) and MDN(20) of training
+    seeds 0-2, trained under its protocol (the same cache root) at today's shipped defaults, with its episode seeds
+    and σ grid; and they load and act here."""
     made = json.loads((ROOT / bench.DEMO_MODELS / "results.json").read_text())
-    quick = json.loads((ROOT / "benchmarks" / "fetchpush" / "quick" / "results.json").read_text())
+    headline = json.loads((ROOT / "benchmarks" / "fetchpush" / "headline" / "results.json").read_text())
     assert sorted(made["runs"]) == [f"{h}_C20_f100_s{s}" for h in ("latentfb", "mdn") for s in (0, 1, 2)]
     protocol = ("n_demos", "execution_noise", "val_fraction", "batch_size", "plateau")  # what the cache is keyed by
-    quick_preset = json.loads(json.dumps(dataclasses.asdict(bench.PRESETS["quick"])))
-    assert {k: made["preset_config"][k] for k in protocol} == {k: quick_preset[k] for k in protocol}
-    assert made["episode_seeds"] == quick["episode_seeds"] and made["noise_scales"] == quick["noise_scales"]
+    preset = json.loads(json.dumps(dataclasses.asdict(bench.PRESETS["headline"])))
+    assert {k: made["preset_config"][k] for k in protocol} == {k: preset[k] for k in protocol}
+    assert made["episode_seeds"] == headline["episode_seeds"] and made["noise_scales"] == headline["noise_scales"]
+    today = json.loads(json.dumps({h: bench.HEAD_DEFAULTS[h] for h in made["head_defaults"]}))
+    assert made["head_defaults"] == today, "HEAD_DEFAULTS changed since: rerun --preset=demo_models"
     for name, run in made["runs"].items():
-        assert run["arm"] == quick["runs"][name]["arm"], name
+        assert run["arm"] == headline["runs"][name]["arm"], name
+        assert run["episode_success"] == headline["runs"][name]["episode_success"], name  # the same models
         loaded = load_policy(name, ROOT / bench.DEMO_MODELS / "checkpoints" / name, None, "cpu")
         state = {"observation.state": torch.zeros(2, 28)}  # FetchPush: 25-d robot + object state and the goal
         action = loaded.postprocessor(loaded.policy.select_action(loaded.preprocessor(state)))

@@ -91,21 +91,23 @@ QUICK_SCALES = (0.0, 0.1, 0.2, 0.3)
 DEMO_PLATEAU = Plateau(eval_every=500, patience=4, min_steps=2000, max_steps=8000)
 # The committed models `make demo` evaluates: written by `--preset=demo_models` (checkpoints/, results.json).
 DEMO_MODELS = Path("benchmarks/fetchpush/demo_models")
+HEADLINE_PLATEAU = Plateau(max_steps=80000)  # the reliability runs' cap (40000 stopped a third of quick's models)
 PRESETS = {
-    # `make demo`: the committed demo_models evaluated exactly as the quick benchmark evaluates its models (its
-    # episode seeds, σ grid and noise reference), and one LatentFB(20) trained live on `n_demos` fresh DART demos to
+    # `make demo`: the committed demo_models evaluated exactly as the headline evaluates its models (its episode
+    # seeds, σ grid and noise reference: quick's), and one LatentFB(20) trained live on `n_demos` fresh DART demos to
     # `plateau`, so the user sees training work; the live model enters no comparison.
     "demo": Preset(300, (), (), (0, 1, 2), QUICK_SCALES, 100, ("demo",), plateau=DEMO_PLATEAU),
-    # The quick benchmark's LatentFB(20) and MDN(20), every training seed, trained under its protocol (so the same
-    # models: training is deterministic) and committed as small checkpoints for the demo.
-    "demo_models": Preset(1000, (), (), (0, 1, 2), QUICK_SCALES, 100, ("demo",), export_checkpoints=True),
+    # The headline's LatentFB(20) and MDN(20) of training seeds 0-2, trained under its protocol (so the same models:
+    # training is deterministic; run it with the headline's --work_dir and it trains nothing) and committed as small
+    # checkpoints for the demo.
+    "demo_models": Preset(1000, (), (), (0, 1, 2), QUICK_SCALES, 100, ("demo",), plateau=HEADLINE_PLATEAU,
+                          export_checkpoints=True),
     "quick": Preset(1000, (10, 20), (0.25, 1.0), (0, 1, 2), QUICK_SCALES, 100),
     # Issue 17 §4's headline: every head at its shipped defaults (C = 20; BC), 8 training seeds each (the seed-level
     # issue's count for a headline claim), to the held-out plateau under the reliability runs' 80000-step cap (40000
     # stopped a third of quick's models), on quick's eval episodes. Its protocol is the reliability presets', so it
     # shares their cache root (their DART demos; their models are tuning seeds 10-17, these are 0-7).
-    "headline": Preset(1000, (), (), tuple(range(8)), QUICK_SCALES, 100, ("headline",),
-                       plateau=Plateau(max_steps=80000)),
+    "headline": Preset(1000, (), (), tuple(range(8)), QUICK_SCALES, 100, ("headline",), plateau=HEADLINE_PLATEAU),
     "full": Preset(2000, (5, 10, 20, 100), (0.25, 0.5, 0.75, 1.0), (0, 1, 2, 3, 4), PAPER_SCALES, 100),
 }  # fmt: skip
 
@@ -226,7 +228,7 @@ def export_checkpoints(runs: list[Run], root: Path, clean: Path, out: Path) -> N
 
 def run_demo(preset_name: str, output_dir: Path, work_dir: Path, command: str, launcher: str = "local",
              preset: Preset | None = None, models: Path = DEMO_MODELS) -> dict[str, Any]:  # fmt: skip
-    """`make demo`: the committed demo_models (`models`) and the scripted expert on the quick benchmark's episode
+    """`make demo`: the committed demo_models (`models`) and the scripted expert on the headline's episode
     seeds, σ grid and noise reference, plus one LatentFB(20) trained live (reported apart). Writes results.json."""
     preset, start = preset or PRESETS[preset_name], started()
     made_file = models / "results.json"

@@ -175,12 +175,13 @@ def head_settings(result: dict[str, Any]) -> str:
 
 
 def demo_lines(result: dict[str, Any]) -> list[str]:
-    """Where the demo's models come from (the committed quick-protocol checkpoints), in the header's list."""
+    """Where the demo's models come from (the committed checkpoints), in the header's list."""
     made = result["models_made_by"]
-    return [f"- models: the quick benchmark's LatentFB(20) and MDN(20), every training seed, trained under its "
-            f"protocol by `{made['command']}` at commit {made['commit']} and committed in "
-            "`benchmarks/fetchpush/demo_models/checkpoints/`; evaluated here on the quick benchmark's episode seeds, "
-            "σ grid and noise reference, so their rows are the benchmark's"] + [
+    seeds = sorted({r["seed"] for r in result["runs"].values()})
+    return [f"- models: LatentFB(20) and MDN(20) of training seeds {', '.join(map(str, seeds))}, trained (the data "
+            f"and training lines below) by `{made['command']}` at commit {made['commit']} and committed in "
+            "`benchmarks/fetchpush/demo_models/checkpoints/`; evaluated here on the headline benchmark's (and quick's) "
+            "episode seeds, σ grid and noise reference, so each model's row is its row there"] + [
         f"- **{NAMES[h]}'s shipped defaults changed since these models were made** (in {', '.join(keys)}): its "
         "rows are the committed models at the settings below, not today's defaults; `--preset=demo_models` "
         "retrains them" for h, keys in result.get("defaults_changed_since", {}).items()]  # fmt: skip
