@@ -10,7 +10,7 @@ from lerobot.envs.utils import env_to_policy_features
 from torch import nn
 
 from lerobot_latentfb.envs.experts import EXPERTS, FetchPushExpert
-from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig, make_fetch_push_env
+from lerobot_latentfb.envs.fetch_push import GOAL_DISTANCE, FetchPushEnvConfig, make_fetch_push_env, push_failure
 from lerobot_latentfb.errors import LatentFBError
 
 
@@ -49,6 +49,30 @@ def test_obs_action_and_success_only_at_the_end():
     assert infos[-1]["is_success"] is True and infos[-1]["block_on_target"] is True
     assert env.render().shape == (64, 64, 3)  # lerobot-eval renders videos by default
     env.close()
+
+
+def test_push_failure_reads_the_block_to_goal_distance_as_the_env_does():
+    """Its block and goal dims are the env's, its threshold the env's on-target test, and it tells an episode whose
+    block came to the goal and left from one whose block never got there."""
+    env = make_fetch_push_env(seed=0)
+    obs, info = env.reset(seed=3)
+    rows, on_target, expert, done = [obs["agent_pos"]], [info["block_on_target"]], FetchPushExpert(), False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(expert(obs["agent_pos"]))
+        rows.append(obs["agent_pos"])
+        on_target.append(info["block_on_target"])
+        done = terminated or truncated
+    env.close()
+    states = np.stack(rows)
+    for t in range(len(states)):  # the env's own on-target test, step by step
+        assert (push_failure(states[: t + 1])["final_distance"] < GOAL_DISTANCE) == on_target[t], t
+    assert push_failure(states)["left_goal"]  # the expert's block reached the goal
+    away = states.copy()
+    away[-5:, 3:6] = away[-5:, 25:28] + np.array([0.3, 0.0, 0.0])  # then pushed 30 cm past it
+    assert push_failure(away) == {"left_goal": True, "final_distance": pytest.approx(0.3, abs=1e-6)}
+    short = states.copy()
+    short[:, 3:6] = short[:, 25:28] + np.array([0.0, 0.1, 0.0])  # always 10 cm off
+    assert push_failure(short) == {"left_goal": False, "final_distance": pytest.approx(0.1, abs=1e-6)}
 
 
 def test_full_gripper_action_option():

@@ -105,6 +105,14 @@ def test_the_headline_compares_every_head_at_its_defaults_at_the_seed_level(tmp_
     assert "AUC LatentFB(20) − MDN+FB(20) ≥ +0 points" in md and "AUC LatentFB(20) − MDN(20) ≥ +5 points" in md
     assert md.split("## Targets")[1].count("none: a model stopped at the step cap") == 3  # the tiny cap stops all
     assert (out / "robustness.png").is_file()
+    # how the episodes fail: the same episodes as the sweeps (each model fails exactly their failed episodes again)
+    assert sorted(result["failures"]) == sorted(result["runs"])
+    for name, rows in result["failures"].items():
+        outcomes = result["runs"][name]["episode_success"]
+        assert [r["failed"] for r in rows] == [len(o) - sum(o) for o in outcomes], name
+        assert all(0 <= r["left_goal"] <= r["failed"] for r in rows)
+    failures = md.split("## How the episodes fail")[1].split("## Targets")[0]
+    assert all(f"| {name} | " in failures for name in result["runs"])
 
 
 TINY_DEMO = bench.Preset(

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from lerobot.utils.constants import OBS_STATE
 
 from lerobot_latentfb.benchmarks import fetchpush_options, study
 from lerobot_latentfb.benchmarks.core import EVAL_SEED, Benchmark, save
@@ -34,7 +35,7 @@ from lerobot_latentfb.benchmarks.fetchpush_arms import (
 )  # fmt: skip
 from lerobot_latentfb.benchmarks.jobs import collect_demos, robustness, run_jobs, train, training_summary
 from lerobot_latentfb.configuration_latentfb import HEAD_DEFAULTS
-from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
+from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig, push_failure
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.robustness import PAPER_SCALES
 from lerobot_latentfb.provenance import provenance, started
@@ -188,9 +189,35 @@ def run_benchmark(
     training = {r.name: training_summary(root / "train" / r.arm.model.with_seed(r.seed).name) for r in unique}
     result = assemble(preset_name, preset, command, start, experiments, per_run, evaluated["expert"][0], training,
                       data["dart"][1], train_seconds)  # fmt: skip
+    if "headline" in experiments:
+        result["failures"] = failure_modes(unique, arms, preset, root, data["clean"][0], launcher)
     if preset.export_checkpoints:
         export_checkpoints(unique, root, data["clean"][0], output_dir / "checkpoints")
     return save(result, output_dir)
+
+
+def failure_modes(runs: list[Run], arms: list[Arm], preset: Preset, root: Path, reference: Path,
+                  launcher: str) -> dict[str, list[dict[str, Any]]]:  # fmt: skip
+    """Per run, per σ: how its failed episodes failed (`fetch_push.push_failure`: the block came to the goal and
+    left it, or never got there; the median last distance to the goal). The same episode seeds and noise draws as
+    the robustness sweeps, swept again with each episode's states kept (the sweeps' own cache keeps outcomes only).
+    Why: a collapsed LatentFB seed and a good one have the same held-out action error; this says where they part."""
+    swept = evaluate_all(arms, preset.noise_scales, root, EVAL_SEED, preset.n_eval_episodes, reference, False,
+                         preset.seeds, preset.workers, "failure sweeps", launcher,
+                         trajectory_key=OBS_STATE)  # fmt: skip
+    failures = {}
+    for r in runs:
+        policy = swept[r.arm.label][r.seed]["policies"][f"{r.arm.label}_s{r.seed}"]
+        rows = []
+        for outcomes, episodes in zip(policy["episode_success"], policy["episode_trajectories"], strict=True):
+            failed = [push_failure(np.asarray(e["observation"])) for ok, e in zip(outcomes, episodes, strict=True)
+                      if not ok]  # fmt: skip
+            rows.append({"episodes": len(outcomes), "failed": len(failed),
+                         "left_goal": sum(f["left_goal"] for f in failed),
+                         "median_final_distance": float(np.median([f["final_distance"] for f in failed]))
+                         if failed else None})  # fmt: skip
+        failures[r.name] = rows
+    return failures
 
 
 def assemble(preset_name: str, preset: Preset, command: str, start: dict[str, Any], experiments: dict[str, list[Run]],

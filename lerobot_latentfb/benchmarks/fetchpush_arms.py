@@ -156,10 +156,11 @@ def eval_cache(root: Path, seed: int, n_episodes: int, scales: tuple[float, ...]
 
 def evaluate_all(arms: list[Arm], scales: tuple[float, ...], root: Path, seed: int, n_episodes: int,
                  reference: Path, expert: bool, seeds: tuple[int, ...], workers: int, desc: str,
-                 launcher: str = "local", noise_kind: str = "gauss",
+                 launcher: str = "local", noise_kind: str = "gauss", trajectory_key: str | None = None,
                  ) -> dict[str, dict[int, dict[str, Any]]]:  # fmt: skip
     """Per arm label: {training seed: robustness result of that model}; plus 'expert' when asked. Cached per
-    (noise kind, episode seeds, episode count, σ grid): the reference std is the root's clean data, one per root."""
+    (noise kind, episode seeds, episode count, σ grid): the reference std is the root's clean data, one per root.
+    `trajectory_key`: the sweeps also keep each episode's raw observation of that key (a cache of their own: large)."""
     runs: list[tuple[str, int, Path | None, str, str]] = []
     for arm in arms:
         for s in seeds:
@@ -170,17 +171,20 @@ def evaluate_all(arms: list[Arm], scales: tuple[float, ...], root: Path, seed: i
     if expert:
         runs.append(("expert", 0, None, "expert", "expert_s0"))
     cache = eval_cache(root, seed, n_episodes, scales, noise_kind)
-    return sweep_runs(runs, scales, seed, n_episodes, reference, cache, noise_kind, workers, desc, launcher)
+    cache = cache.with_name(f"{cache.name}_{trajectory_key}") if trajectory_key else cache
+    return sweep_runs(runs, scales, seed, n_episodes, reference, cache, noise_kind, workers, desc, launcher,
+                      trajectory_key)  # fmt: skip
 
 
 def sweep_runs(runs: list[tuple[str, int, Path | None, str, str]], scales: tuple[float, ...], seed: int,
                n_episodes: int, reference: Path, cache: Path, noise_kind: str, workers: int, desc: str,
-               launcher: str = "local") -> dict[str, dict[int, dict[str, Any]]]:  # fmt: skip
+               launcher: str = "local", trajectory_key: str | None = None,
+               ) -> dict[str, dict[int, dict[str, Any]]]:  # fmt: skip
     """One FetchPush sweep per run (key, training seed, checkpoint or None = the scripted expert, policy name, cache
     file stem), all on the same episodes and noise draws: {key: {training seed: result}}."""
     env = FetchPushEnvConfig(render_mode=None)
     calls = [([ckpt] if ckpt else [], [name] if ckpt else [], env, scales, seed, n_episodes, reference,
-              cache / f"{stem}.json", ckpt is None, None, 0.0, None, noise_kind)
+              cache / f"{stem}.json", ckpt is None, None, 0.0, trajectory_key, noise_kind)
              for _, _, ckpt, name, stem in runs]  # fmt: skip
     results: dict[str, dict[int, dict[str, Any]]] = {}
     for (key, s, *_), result in zip(runs, run_jobs(robustness, calls, workers, launcher, desc), strict=True):

@@ -57,6 +57,19 @@ def join_split_state(split: np.ndarray) -> np.ndarray:
     return full
 
 
+BLOCK_DIMS = [STATE_NAMES.index(f"block_pos_{a}") for a in "xyz"]
+GOAL_DIMS = [STATE_NAMES.index(f"goal_{a}") for a in "xyz"]
+GOAL_DISTANCE = 0.05  # m: gymnasium-robotics FetchPush's distance_threshold, within which the block is on target
+
+
+def push_failure(states: np.ndarray) -> dict[str, Any]:
+    """How a failed episode failed, from its (T, 28) observation.state rows (the paper's order): whether the block
+    came within GOAL_DISTANCE of the goal at some step and left it again ("left_goal"; otherwise it never got
+    there), and its last recorded distance to the goal (m; the row before the last action)."""
+    distance = np.linalg.norm(states[:, BLOCK_DIMS] - states[:, GOAL_DIMS], axis=1)
+    return {"left_goal": bool((distance < GOAL_DISTANCE).any()), "final_distance": float(distance[-1])}
+
+
 def check_task(task: str | None) -> str:
     """Return `task` if it is a FetchPush id this module supports, else raise LatentFBError."""
     if task not in KNOWN_TASKS:

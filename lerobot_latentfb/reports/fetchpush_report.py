@@ -138,6 +138,23 @@ def paired_lines(result: dict[str, Any], heads: dict[str, str], reference: str) 
     return [*lines, "", NOTE, ""]
 
 
+def failure_lines(result: dict[str, Any]) -> list[str]:
+    """Per model and σ: failed episodes, how many of them had brought the block to the goal and lost it, and their
+    median last block–goal distance (`fetchpush.failure_modes`: the same episodes, swept again with states kept)."""
+    scales = result["noise_scales"]
+    lines = ["## How the episodes fail (the same episodes, their states kept)", "",
+             "Per model and σ: failed episodes of the run's episodes / of those, how many had the block within 5 cm "
+             "of the goal (the env's threshold) at some step and lost it / their median last block–goal distance, "
+             "cm (read from the row before the last action). A diagnostic: it enters no comparison.", "",
+             "| model | " + " | ".join(f"σ={s}" for s in scales) + " |", "|---|" + "---|" * len(scales)]  # fmt: skip
+    for name, rows in sorted(result["failures"].items()):
+        cells = [f"{r['failed']} / {r['left_goal']} / "
+                 f"{'—' if r['median_final_distance'] is None else f'{100 * r['median_final_distance']:.0f}'}"
+                 for r in rows]  # fmt: skip
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return [*lines, ""]
+
+
 def plot_curves(result: dict[str, Any], rows: dict[str, str], path: Path, title: str) -> None:
     """Mean success vs noise scale (mean over training seeds) with the pooled Wilson band of seed 0."""
     scales = result["noise_scales"]
@@ -282,6 +299,7 @@ def write_results(result: dict[str, Any], output_dir: Path) -> Path:
         lines += [f"## Every head at its shipped defaults, {len(p['seeds'])} training seeds each", "",
                   *paired_lines(result, heads, "MDN(20)")]  # fmt: skip
         plot_curves(result, heads, output_dir / "robustness.png", "FetchPush: success vs observation noise")
+        lines += failure_lines(result) if "failures" in result else []
     lines += ["## Targets (from the issue; computed, not typed)", "", *targets(result), ""]
     path = output_dir / "RESULTS.md"
     path.write_text("\n".join(lines))
