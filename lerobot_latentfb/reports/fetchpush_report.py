@@ -183,7 +183,8 @@ def convergence(result: dict[str, Any]) -> str:
     runs = list(result["runs"].values())
     done = sum(r.get("plateau_step") is not None for r in runs)
     steps = np.mean([r["steps"] for r in runs])
-    return f"{done}/{len(runs)} models reached it before the cap (the others stopped at it), mean {steps:.0f} steps"
+    others = "" if done == len(runs) else " (the others stopped at it)"
+    return f"{done}/{len(runs)} models reached it before the cap{others}, mean {steps:.0f} steps"
 
 
 def head_settings(result: dict[str, Any]) -> str:
