@@ -187,13 +187,11 @@ def run_benchmark(
                              True, preset.seeds, preset.workers, "robustness sweeps", launcher)  # fmt: skip
     per_run = {r.name: evaluated[r.arm.label][r.seed]["policies"][f"{r.arm.label}_s{r.seed}"] for r in unique}
     training = {r.name: training_summary(root / "train" / r.arm.model.with_seed(r.seed).name) for r in unique}
-    failures = None  # computed before assemble, which reads the wall time
-    if "headline" in experiments:
-        failures = failure_modes(unique, arms, preset, root, data["clean"][0], launcher)
-    result = assemble(preset_name, preset, command, start, experiments, per_run, evaluated["expert"][0], training,
-                      data["dart"][1], train_seconds)  # fmt: skip
-    if failures is not None:
-        result["failures"] = failures
+    # before assemble, which reads the wall time
+    failures = {"failures": failure_modes(unique, arms, preset, root, data["clean"][0], launcher)
+                } if "headline" in experiments else {}  # fmt: skip
+    result = {**assemble(preset_name, preset, command, start, experiments, per_run, evaluated["expert"][0], training,
+                         data["dart"][1], train_seconds), **failures}  # fmt: skip
     if preset.export_checkpoints:
         export_checkpoints(unique, root, data["clean"][0], output_dir / "checkpoints")
     return save(result, output_dir)

@@ -148,10 +148,13 @@ def train_models(models: list[Model], protocol: Protocol, data: dict[str, tuple[
     train_all(jobs, workers, launcher, desc)
 
 
-def eval_cache(root: Path, seed: int, n_episodes: int, scales: tuple[float, ...], noise_kind: str = "gauss") -> Path:
-    """The folder of a root's robustness sweeps on one (noise kind, episode seeds, episode count, σ grid)."""
+def eval_cache(root: Path, seed: int, n_episodes: int, scales: tuple[float, ...], noise_kind: str = "gauss",
+               trajectory_key: str | None = None) -> Path:  # fmt: skip
+    """The folder of a root's robustness sweeps on one (noise kind, episode seeds, episode count, σ grid), and
+    whether they keep each episode's `trajectory_key` observations (a folder of their own: large)."""
     kind = "" if noise_kind == "gauss" else f"{noise_kind}_"  # the gauss caches keep the names they had
-    return root / "eval" / f"{kind}{seed}_{n_episodes}x{'-'.join(map(str, scales))}"
+    kept = f"_{trajectory_key}" if trajectory_key else ""
+    return root / "eval" / f"{kind}{seed}_{n_episodes}x{'-'.join(map(str, scales))}{kept}"
 
 
 def evaluate_all(arms: list[Arm], scales: tuple[float, ...], root: Path, seed: int, n_episodes: int,
@@ -160,7 +163,7 @@ def evaluate_all(arms: list[Arm], scales: tuple[float, ...], root: Path, seed: i
                  ) -> dict[str, dict[int, dict[str, Any]]]:  # fmt: skip
     """Per arm label: {training seed: robustness result of that model}; plus 'expert' when asked. Cached per
     (noise kind, episode seeds, episode count, σ grid): the reference std is the root's clean data, one per root.
-    `trajectory_key`: the sweeps also keep each episode's raw observation of that key (a cache of their own: large)."""
+    `trajectory_key`: the sweeps also keep each episode's raw observation of that key."""
     runs: list[tuple[str, int, Path | None, str, str]] = []
     for arm in arms:
         for s in seeds:
@@ -170,8 +173,7 @@ def evaluate_all(arms: list[Arm], scales: tuple[float, ...], root: Path, seed: i
             runs.append((arm.label, s, ckpt, f"{arm.label}_s{s}", f"{arm.label}_s{s}"))
     if expert:
         runs.append(("expert", 0, None, "expert", "expert_s0"))
-    cache = eval_cache(root, seed, n_episodes, scales, noise_kind)
-    cache = cache.with_name(f"{cache.name}_{trajectory_key}") if trajectory_key else cache
+    cache = eval_cache(root, seed, n_episodes, scales, noise_kind, trajectory_key)
     return sweep_runs(runs, scales, seed, n_episodes, reference, cache, noise_kind, workers, desc, launcher,
                       trajectory_key)  # fmt: skip
 
