@@ -31,11 +31,18 @@ def test_tiny_multitask_preset_through_the_command(tmp_path, capsys):
         assert np.array(result["success"][label]).shape == (1, 2, len(preset.scales), preset.episodes)
     skill_models = {f"{label}_s0" for label, head in HEADS.items() if head != "bc"}
     assert set(result["skills"]) == skill_models
+    # Table IV: every model's held-out action error by source; BC has one deterministic action, so no skill sources
+    assert set(result["action_error"]) == set(result["training"])
+    assert set(result["action_error"]["BC_s0"]) == {"executed"}
+    for name in skill_models:
+        e = result["action_error"][name]
+        assert e["nearest_skill"] <= e["mean_latent"] and 0.0 <= e["switch_agreement"] <= 1.0
     # the task table is the dataset's: the checkpoints were conditioned on both task strings
     ckpt = work / "reach-v3+button-press-topdown-v3_2x1" / "train_runs" / "LatentFB_s0" / "pretrained_model"
     assert len(json.loads((ckpt / "config.json").read_text())["task_names"]) == 2
     md = (out / "RESULTS.md").read_text()
-    for section in ("## Table I", "## Table II", "## Paired comparisons with MDN", "## Table III", "## Targets"):
+    sections = ("## Table I", "## Table II", "## Paired comparisons with MDN", "## Table III", "## Table IV")
+    for section in (*sections, "## Targets"):
         assert section in md
     assert (out / "skill_usage.png").is_file()
     main([*args, "--report_only=true"])  # re-rendered from results.json alone

@@ -31,6 +31,7 @@ from tqdm import tqdm
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
 from lerobot_latentfb.errors import LatentFBError
+from lerobot_latentfb.evaluation.action_error import action_error_sources
 from lerobot_latentfb.evaluation.latents import encode_episodes
 from lerobot_latentfb.evaluation.loading import load_policy
 from lerobot_latentfb.evaluation.robustness import evaluate_robustness
@@ -248,6 +249,12 @@ def closed_loop_selection(run_dir: Path, env: EnvConfig, scales: tuple[float, ..
     return {"steps": steps, key: scores, "criterion": criterion, "chosen_step": steps[best],
             "checkpoint": str(snapshots[best]), "scales": list(scales),
             "success_per_scale": [policy["success"] for policy in policies]}  # fmt: skip
+
+
+def held_out_action_error(ckpt: Path, repo_id: str, val_root: Path) -> dict[str, float]:
+    """Where one model's held-out action error comes from (`evaluation.action_error`), on the demos of `val_root`."""
+    loaded = load_policy("model", ckpt, None, "cpu")
+    return action_error_sources(loaded, LeRobotDataset(repo_id, root=val_root))
 
 
 def skill_table(ckpt: Path, repo_id: str, val_root: Path) -> dict[str, Any]:

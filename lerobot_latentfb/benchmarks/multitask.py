@@ -28,6 +28,7 @@ from lerobot_latentfb.benchmarks.core import HELD_OUT_SEED, TUNING_SEED, Benchma
 from lerobot_latentfb.benchmarks.jobs import (
     TrainJob,
     collect_demos,
+    held_out_action_error,
     reusable,
     robustness,
     run_jobs,
@@ -171,6 +172,11 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
             f"{label}_s{seed}": skill_table(ckpt, REPO_ID, val_root)
             for (label, head, seed), ckpt in zip(models, ckpts, strict=True)
             if head != "bc"
+        },  # fmt: skip
+        # where each model's held-out action error comes from (the switcher, the means, z's noise): offline, seconds
+        "action_error": {
+            f"{label}_s{seed}": held_out_action_error(ckpt, REPO_ID, val_root)
+            for (label, _, seed), ckpt in zip(models, ckpts, strict=True)
         },  # fmt: skip
         "reused": {"trained": reused, "evaluated": cached},
         "training": {

@@ -4,6 +4,7 @@ Shared by `latentfb-skills` and `latentfb-stability`. Skills come from the poste
 segmentation of a demonstration, §III-B.3) or the prior p(δ|z) (what Algorithm 1 would execute).
 """
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -66,6 +67,43 @@ def check_features(config: LatentFBConfig, dataset: LeRobotDataset) -> None:
         )
 
 
+@dataclass
+class DatasetFrames:
+    """Every frame of a dataset in (episode, frame) order, as read for one policy."""
+
+    columns: dict[str, np.ndarray]  # the policy's state keys, cameras and the action, raw
+    episode_index: np.ndarray  # (N,)
+    task_index: np.ndarray  # (N,)
+    tasks: dict[int, str]  # task index → task string
+
+
+def read_frames(config: LatentFBConfig, dataset: LeRobotDataset) -> DatasetFrames:
+    """The frames `config`'s policy reads from `dataset` (checked against its features)."""
+    check_features(config, dataset)
+    keys = [*config.state_keys, *config.image_keys, ACTION]
+    columns = {key: value.numpy() for key, value in frame_columns(dataset, keys).items()}
+    order, episode_index = frame_order(dataset)
+    task_index = numpy_columns(dataset, ["task_index"])["task_index"][order]
+    tasks = {int(i): str(t) for t, i in zip(dataset.meta.tasks.index, dataset.meta.tasks["task_index"], strict=True)}
+    return DatasetFrames(columns, episode_index[order], task_index, tasks)
+
+
+def preprocessed_batches(
+    checkpoint: LoadedPolicy, frames: DatasetFrames, batch_size: int = 1024, desc: str = "", progress: bool = False
+) -> Iterator[dict]:
+    """`frames` in batches as the policy gets them: through the checkpoint's own preprocessor (normalised), with each
+    frame's window for a history (or PI) policy and each frame's task string for a task-conditioned one."""
+    config = checkpoint.policy.config
+    inputs = frames.columns
+    if config.window_steps > 1:  # a history (or PI) policy reads each frame with its window's predecessors
+        inputs = windowed(frames.columns, frames.episode_index, config.window_steps, lambda v, i: v[i])
+    for start in tqdm(range(0, len(frames.episode_index), batch_size), desc=desc, disable=not progress):
+        batch = {key: torch.from_numpy(value[start : start + batch_size]) for key, value in inputs.items()}
+        if config.uses_task:
+            batch["task"] = [frames.tasks[int(i)] for i in frames.task_index[start : start + batch_size]]
+        yield checkpoint.preprocessor(batch)
+
+
 def encode_episodes(
     checkpoint: LoadedPolicy,
     dataset: LeRobotDataset,
@@ -76,37 +114,23 @@ def encode_episodes(
     """Preprocess every frame with the checkpoint's own normaliser and infer z and the skill."""
     source = check_source(source)
     policy, config = checkpoint.policy, checkpoint.policy.config
-    check_features(config, dataset)
-    keys = [*config.state_keys, *config.image_keys, ACTION]
-    columns = {key: value.numpy() for key, value in frame_columns(dataset, keys).items()}
-    order, episode_index = frame_order(dataset)
-    episode_index, task_index = episode_index[order], numpy_columns(dataset, ["task_index"])["task_index"][order]
-    tasks = {int(i): str(t) for t, i in zip(dataset.meta.tasks.index, dataset.meta.tasks["task_index"], strict=True)}
-
-    inputs = columns
-    if config.window_steps > 1:  # a history (or PI) policy reads each frame with its window's predecessors
-        inputs = windowed(columns, episode_index, config.window_steps, lambda v, i: v[i])
+    frames = read_frames(config, dataset)
     z, skills, actions = [], [], []
-    starts = range(0, len(episode_index), batch_size)
-    for start in tqdm(starts, desc=f"inferring skills ({source})", disable=not progress):
-        batch = {key: torch.from_numpy(value[start : start + batch_size]) for key, value in inputs.items()}
-        if config.uses_task:  # a task-conditioned policy reads each frame's task string
-            batch["task"] = [tasks[int(i)] for i in task_index[start : start + batch_size]]
-        batch = checkpoint.preprocessor(batch)
+    for batch in preprocessed_batches(checkpoint, frames, batch_size, f"inferring skills ({source})", progress):
         inference = policy.infer_skills(batch, use_actions=source == "posterior")
         z.append(inference.z.cpu().numpy())
         skills.append(inference.skill.cpu().numpy())
         actions.append(batch[ACTION].cpu().numpy())
     z, skills, actions = np.concatenate(z), np.concatenate(skills), np.concatenate(actions)
 
-    states = np.concatenate([columns[k] for k in config.state_keys], axis=1)
+    states = np.concatenate([frames.columns[k] for k in config.state_keys], axis=1)
     episodes = []
-    for e in np.unique(episode_index):
-        rows = np.flatnonzero(episode_index == e)
+    for e in np.unique(frames.episode_index):
+        rows = np.flatnonzero(frames.episode_index == e)
         episodes.append(
             EpisodeLatents(
                 episode_index=int(e),
-                task=tasks[int(task_index[rows[0]])],
+                task=frames.tasks[int(frames.task_index[rows[0]])],
                 states=states[rows],
                 actions=actions[rows],
                 z=z[rows],

@@ -88,6 +88,9 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
         "",
         *table_iii_lines(result["skills"]),
     ]
+    if "action_error" in result:  # results.json files written before it have no Table IV
+        lines += ["", "## Table IV: where the held-out action error comes from (offline, the held-out demos)", "",
+                  *action_error_lines(result["action_error"], arms)]  # fmt: skip
     lines += ["", "## Targets (computed from the tables above)", *targets(means, comparison, result["skills"]),
               *(camera_targets(pooled, scales, result["training"]) if camera else []), "",
               "![skill usage per task](skill_usage.png)", ""]  # fmt: skip
@@ -95,6 +98,31 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
     path = output_dir / "RESULTS.md"
     path.write_text("\n".join(lines))
     return path
+
+
+ACTION_ERROR_NOTE = (
+    "MSE per action dimension in the policy's normalised units, over every held-out frame (the demo's state, no "
+    "closed loop). executed: the shipped execution (LatentFB: one seeded draw of z ~ q(z|o)); z = μ(o): Algorithm 1 "
+    "on the encoder mean; nearest skill: z = μ(o) and the component mean nearest the demo action (a perfect "
+    "switcher); mixture mean: Σ_c p(δ=c|z) mean_c(z); switch agreement: the share of frames whose executed skill "
+    "argmax p(δ|z) is the posterior's argmax q(δ|z,u). So z = μ(o) − nearest skill is what the switcher's choices "
+    "cost, executed − z = μ(o) what sampling z costs. Success: σ = 0, the model's own episodes (Table I's)."
+)
+
+
+def action_error_lines(errors: dict[str, dict[str, float]], arms: dict[str, np.ndarray]) -> list[str]:
+    """Table IV: per model, its held-out action error by source (`evaluation.action_error`) and its success at σ=0."""
+    lines = ["| model | success at σ=0 | executed | z = μ(o) | nearest skill | mixture mean | switch agreement |",
+             "|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+    seen: dict[str, int] = {}  # a label's models come in its seeds' order, as its rows of `arms`
+    for name, e in errors.items():
+        label = name.rsplit("_s", 1)[0]
+        seen[label] = seen.get(label, -1) + 1
+        success = pct(arms[label][seen[label]][:, 0].mean())  # (tasks, σ, episodes) → σ = 0
+        cells = [f"{e[k]:.3f}" if k in e else "—" for k in ("executed", "mean_latent", "nearest_skill", "mixture_mean")]
+        agreement = pct(e["switch_agreement"]) if "switch_agreement" in e else "—"
+        lines.append(f"| {name} | {success} | " + " | ".join(cells) + f" | {agreement} |")
+    return [*lines, "", ACTION_ERROR_NOTE]
 
 
 def training_lines(training: dict[str, Any], cap: int) -> list[str]:
