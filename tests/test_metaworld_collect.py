@@ -1,5 +1,7 @@
 """latentfb-collect on MetaWorld: multi-task state demos and camera demos are what lerobot-eval feeds."""
 
+import warnings
+
 import numpy as np
 import pytest
 import torch
@@ -86,3 +88,12 @@ def test_unknown_metaworld_task_is_a_latentfb_error(tmp_path):
         main(["--env.type=metaworld", "--env.task=mt10", f"--root={tmp_path / 'b'}", *FAST])
     with pytest.raises(SystemExit, match="error: image_size"):
         main(["--env.type=metaworld_state", "--image_size=64", f"--root={tmp_path / 'c'}", *FAST])
+
+
+def test_the_experts_clipping_warning_stays_out_of_the_output():
+    """MetaWorld's scripted policies warn on every step whose response exceeds ±1; the expert clips it, silently."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        episode = collect_episodes(MetaworldStateEnvConfig(task="button-press-topdown-v3"), 1, seed=0, progress=False)
+    assert np.abs(episode[0].actions).max() <= 1.0  # clipped
+    assert not [w for w in caught if "may be too high" in str(w.message)], [str(w.message) for w in caught]

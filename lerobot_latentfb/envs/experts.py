@@ -12,6 +12,7 @@ than the observed state (MetaWorld's camera env observes 4 of its 39 state dims)
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -115,6 +116,9 @@ class MetaWorldExpert:
         from lerobot.envs.metaworld import TASK_POLICY_MAPPING  # metaworld is the optional `sim` extra
 
         self.policies = {task: TASK_POLICY_MAPPING[task]() for task in self.tasks}
+        # Its policies warn on every step whose raw response exceeds ±1 ("Constant(s) may be too high"): `act` clips
+        # to [-1, 1], as the env does, so the warning only fills our commands' output.
+        warnings.filterwarnings("ignore", message=r"Constant\(s\) may be too high", module="metaworld")
 
     def __call__(self, state: np.ndarray) -> np.ndarray:
         if len(self.tasks) != 1 or state.shape != (39,):
