@@ -14,9 +14,11 @@ def test_image_seeds_adds_bc_seeds_to_the_image_variants_models():
     image, seeds = trained_models(PRESETS["image"]), trained_models(PRESETS["image_seeds"])
     assert [m for m in seeds if m[1] == "bc"] == [("BC", "bc", s) for s in (0, 1, 2)]
     assert [m for m in seeds if m[1] != "bc" or m[2] == 0] == image
-    assert {k: v for k, v in vars(PRESETS["image_seeds"]).items() if k != "reference_seeds"} == {
-        k: v for k, v in vars(PRESETS["image"]).items() if k != "reference_seeds"
+    added = ("reference_seeds", "variants")  # the variants run the trained models again: no model of their own
+    assert {k: v for k, v in vars(PRESETS["image_seeds"]).items() if k not in added} == {
+        k: v for k, v in vars(PRESETS["image"]).items() if k not in added
     }
+    assert PRESETS["image_seeds"].variants == (("LatentFB-mean-z", "LatentFB", (("sample_latent", False),)),)
 
 
 @pytest.mark.slow
@@ -27,8 +29,12 @@ def test_tiny_multitask_preset_through_the_command(tmp_path, capsys):
     result = json.loads((out / "results.json").read_text())
     preset = PRESETS["tiny"]
     assert result["tasks"] == preset.tasks.split(",")  # MetaWorld names, not the vector-env labels
-    for label in HEADS:  # [seed][task][σ][episode]: every head on the same episodes
+    for label in [*HEADS, "LatentFB-mean-z"]:  # [seed][task][σ][episode]: every row on the same episodes
         assert np.array(result["success"][label]).shape == (1, 2, len(preset.scales), preset.episodes)
+    # the variant runs LatentFB's weights on z = μ(o): its own config, the trained model's files
+    variant = work / "reach-v3+button-press-topdown-v3_2x1" / "variants" / "LatentFB-mean-z_s0"
+    assert json.loads((variant / "config.json").read_text())["sample_latent"] is False
+    assert (variant / "model.safetensors").resolve().parent.parent.name == "LatentFB_s0"
     skill_models = {f"{label}_s0" for label, head in HEADS.items() if head != "bc"}
     assert set(result["skills"]) == skill_models
     # Table IV: every model's held-out action error by source; BC has one deterministic action, so no skill sources
@@ -42,7 +48,7 @@ def test_tiny_multitask_preset_through_the_command(tmp_path, capsys):
     assert len(json.loads((ckpt / "config.json").read_text())["task_names"]) == 2
     md = (out / "RESULTS.md").read_text()
     sections = ("## Table I", "## Table II", "## Paired comparisons with MDN", "## Table III", "## Table IV")
-    for section in (*sections, "## Targets"):
+    for section in (*sections, "## Execution variants against their trained row", "## Targets"):
         assert section in md
     assert (out / "skill_usage.png").is_file()
     main([*args, "--report_only=true"])  # re-rendered from results.json alone
@@ -51,6 +57,7 @@ def test_tiny_multitask_preset_through_the_command(tmp_path, capsys):
     main(args)  # a rerun trains and evaluates nothing again, and says so
     again = json.loads((out / "results.json").read_text())
     assert again["success"] == result["success"] and again["reused"]["trained"] == list(result["training"])
+    assert "LatentFB-mean-z_s0" in again["reused"]["evaluated"]
     assert "read from an earlier run of this command" in (out / "RESULTS.md").read_text()
     capsys.readouterr()
 

@@ -18,6 +18,7 @@ from lerobot_latentfb.evaluation.paired import (
     holm,
     mcnemar_exact,
     mcnemar_seed_pairs,
+    same_models_difference,
     verdict,
 )
 from lerobot_latentfb.evaluation.stats import robustness_auc
@@ -262,6 +263,26 @@ def test_training_seed_spread_widens_the_interval():
     result = compare({"ref": reference, "alike": alike, "scattered": scattered}, SCALES, "ref")
     assert width(result["comparisons"]["scattered"]["auc"]) > 2 * width(result["comparisons"]["alike"]["auc"])
     assert width(result["arms"]["scattered"]["auc"]) > 2 * width(result["arms"]["alike"]["auc"])
+
+
+def test_same_models_difference_is_the_crossed_interval_of_the_difference_table():
+    """A variant of the same models: the seed spread both arms share cancels, which compare's crossed design (the
+    arms' seeds as independent draws) cannot know, so its interval is the wider."""
+    rng = np.random.default_rng(11)
+    base = random_arm(rng, [0.9, 0.2, 0.55])  # models that differ a lot
+    flips = rng.random(base.shape) < 0.1  # the variant changes a tenth of the episodes' outcomes, up or down
+    variant = np.where(flips, 1 - base, base)
+    got = same_models_difference(variant, base, SCALES)
+    table = np.einsum("tse,s->te", (variant - base).astype(float), auc_weights(SCALES))
+    expected = crossed_interval(table, bounds=(-1.0, 1.0))
+    assert (got["auc"]["difference"], got["auc"]["low"], got["auc"]["high"]) == pytest.approx(
+        (expected["mean"], expected["low"], expected["high"]), rel=1e-12)  # fmt: skip
+    s0 = crossed_interval((variant - base)[:, 0].astype(float), bounds=(-1.0, 1.0))
+    assert (got["success"][0]["low"], got["success"][0]["high"]) == pytest.approx((s0["low"], s0["high"]), rel=1e-12)
+    crossed = compare({"base": base, "variant": variant}, SCALES, "base")["comparisons"]["variant"]["auc"]
+    assert width(got["auc"]) < width(crossed) / 3
+    with pytest.raises(LatentFBError, match="b: expected the same models and episodes as a"):
+        same_models_difference(variant[:2], base, SCALES)
 
 
 # --- bad input ---------------------------------------------------------------------------------------

@@ -34,6 +34,7 @@ from lerobot_latentfb.benchmarks.jobs import (
     run_jobs,
     skill_table,
     train_all,
+    variant,
 )
 from lerobot_latentfb.envs.metaworld import MetaworldStateEnvConfig, resolve_tasks
 from lerobot_latentfb.provenance import provenance, started
@@ -69,6 +70,10 @@ class Preset:
     state: str = "full"  # metaworld_state --env.state: full (39-d) | agent_pos (LeRobot's 4-d, with the camera)
     model: dict[str, Any] = field(default_factory=dict)  # policy config on top of MODEL (the image encoder)
     noise_keys: tuple[str, ...] | None = None  # what the observation noise perturbs; None = the whole state
+    # Execution variants of trained rows, evaluated as rows of their own on the same episodes (no retraining):
+    # (row label, the trained row's label, config overrides). Diagnostics on the evaluation models: the tables show
+    # them, and no default is chosen from them (that takes tuning seeds).
+    variants: tuple[tuple[str, str, tuple[tuple[str, Any], ...]], ...] = ()
 
     def env(self) -> MetaworldStateEnvConfig:
         return MetaworldStateEnvConfig(task=self.tasks, episode_length=self.episode_length,
@@ -89,11 +94,15 @@ PRESETS = {
     # Issue 17 §3's baseline: the image variant with BC at 3 training seeds too, so that LatentFB − BC has a
     # seed-level interval (its target: success at σ=0 ≥ BC − 5 points and AUC ≥ BC's). Run it with the image
     # preset's --work_dir: its LatentFB, MDN and BC_s0 models are the same jobs.
-    "image_seeds": replace(IMAGE, reference_seeds=3),
+    # Its variant: LatentFB on the encoder mean z = μ(o), the paper's "maximum likelihood estimate" beside Algorithm 1's
+    # sample (§III-B, Skill Execution): the shipped sample_latent=True was a tie on FetchPush's state (−4.0).
+    "image_seeds": replace(IMAGE, reference_seeds=3,
+                           variants=(("LatentFB-mean-z", "LatentFB", (("sample_latent", False),)),)),
     # The pipeline in about a minute (tests): two tasks, a few training steps, 30-step episodes.
     "tiny": Preset(tasks="reach-v3,button-press-topdown-v3", demos=2, held_out=1, seeds=(0,), episodes=2,
                    scales=(0.0, 0.2), episode_length=30, batch_size=32, workers=1,
-                   plateau=Plateau(eval_every=5, patience=1, min_steps=5, max_steps=10)),
+                   plateau=Plateau(eval_every=5, patience=1, min_steps=5, max_steps=10),
+                   variants=(("LatentFB-mean-z", "LatentFB", (("sample_latent", False),)),)),
     "tiny_image": Preset(tasks="reach-v3,button-press-topdown-v3", demos=2, held_out=1, seeds=(0,), episodes=2,
                          scales=(0.0, 0.2), episode_length=20, batch_size=8, workers=1, image_size=16,
                          state="agent_pos", model={"vision_backbone": "small_cnn", "crop_shape": (12, 12)},
@@ -144,17 +153,22 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
     # its wall time is read as this run's share only.
     reused = [f"{label}_s{seed}" for (label, _, seed), job in zip(models, jobs, strict=True) if reusable(job)]
     ckpts = train_all(jobs, preset.workers, launcher, "train")
-    cache = data / "eval" / f"{EVAL_SEED}_{preset.episodes}x{'-'.join(map(str, preset.scales))}"
-    # one evaluation per trained model: the file names the steps it was trained for, so a retrained model is new
     steps = [json.loads((Path(c).parent / "training_log.json").read_text())["settings"]["steps"] for c in ckpts]
-    eval_files = [cache / f"{label}_s{seed}_{n}steps.json" for (label, _, seed), n in zip(models, steps, strict=True)]
-    cached = [f"{label}_s{seed}" for (label, _, seed), f in zip(models, eval_files, strict=True) if f.is_file()]
+    # every trained model, then each variant's: its row's models with the overrides (same weights, same steps)
+    evaluated = [(label, seed, ckpt, n) for (label, _, seed), ckpt, n in zip(models, ckpts, steps, strict=True)]
+    evaluated += [(name, seed, variant(ckpt, overrides, data / "variants" / f"{name}_s{seed}"), n)
+                  for name, row, overrides in preset.variants
+                  for label, seed, ckpt, n in evaluated if label == row]  # fmt: skip
+    cache = data / "eval" / f"{EVAL_SEED}_{preset.episodes}x{'-'.join(map(str, preset.scales))}"
+    # one evaluation per model: the file names the steps it was trained for, so a retrained model is new
+    eval_files = [cache / f"{label}_s{seed}_{n}steps.json" for label, seed, _, n in evaluated]
+    cached = [f"{label}_s{seed}" for (label, seed, _, _), f in zip(evaluated, eval_files, strict=True) if f.is_file()]
     evals = run_jobs(robustness, [([ckpt], [f"{label}_s{seed}"], preset.env(), preset.scales, EVAL_SEED,
                                    preset.episodes, train_root, f, False, preset.noise_keys)
-                                  for (label, _, seed), ckpt, f in zip(models, ckpts, eval_files, strict=True)],
+                                  for (label, seed, ckpt, _), f in zip(evaluated, eval_files, strict=True)],
                      preset.workers, launcher, "evaluate")  # fmt: skip
     outcomes: dict[str, list[np.ndarray]] = {}
-    for (label, _, seed), result in zip(models, evals, strict=True):
+    for (label, seed, _, _), result in zip(evaluated, evals, strict=True):
         tasks, success = per_task_outcomes(result, f"{label}_s{seed}", preset.episodes)
         outcomes.setdefault(label, []).append(success)
     arms = {label: np.stack(runs) for label, runs in outcomes.items()}  # (seeds, tasks, σ, episodes)

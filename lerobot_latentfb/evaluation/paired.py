@@ -421,6 +421,32 @@ def compare(
     return result
 
 
+def same_models_difference(b: np.ndarray, a: np.ndarray, scales: Sequence[float], alpha: float = 0.05) -> dict:
+    """b − a where both arms run the SAME trained models (row t of b is model t of a under, e.g., another execution)
+    on the same episodes, success[T, S, E] of 0/1 each.
+
+    The per-cell differences b[t, ·, e] − a[t, ·, e] form one crossed seeds × episodes table (`crossed_interval` of
+    one arm), so the seed term is the spread of the per-model differences: the models' own seed-to-seed spread,
+    common to both arms, cancels. (`compare` treats two arms' seeds as independent draws: right for two trained
+    arms, too wide here.) Returns {auc: {difference, low, high, verdict}, success: [{scale, difference, low, high,
+    verdict}, ...]} in points of success (fractions)."""
+    x_scales = check_scales(scales)
+    checked = check_arms({"a": a, "b": b}, x_scales, "a")
+    if checked["a"].shape != checked["b"].shape:
+        raise LatentFBError("b", f"the same models and episodes as a: shape {checked['a'].shape}",
+                            f"shape {checked['b'].shape}", "pass both arms' outcomes of the same models")  # fmt: skip
+    diff = checked["b"] - checked["a"]  # (T, S, E)
+
+    def row(table: np.ndarray) -> dict:
+        d = crossed_interval(table, alpha=alpha, bounds=(-1.0, 1.0))
+        return {"difference": d["mean"], "low": d["low"], "high": d["high"], "verdict": verdict(d["low"], d["high"])}
+
+    return {
+        "auc": row(np.einsum("tse,s->te", diff, auc_weights(x_scales))),
+        "success": [{"scale": float(scale), **row(diff[:, s])} for s, scale in enumerate(x_scales)],
+    }
+
+
 def tuning_rule(
     candidates: Mapping[str, np.ndarray],
     scales: Sequence[float],

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from lerobot_latentfb.evaluation.paired import compare, verdict
+from lerobot_latentfb.evaluation.paired import compare, same_models_difference, verdict
 from lerobot_latentfb.evaluation.stats import robustness_auc, wilson_interval
 from lerobot_latentfb.provenance import header, reuse_lines
 from lerobot_latentfb.reports.intervals import NOTE, detectable, difference, target_verdict, verdict_of
@@ -58,6 +58,8 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
     pooled = {label: a.transpose(0, 2, 1, 3).reshape(a.shape[0], a.shape[2], -1) for label, a in arms.items()}
     comparison = compare(pooled, scales, "MDN")
     capped = {name.rsplit("_s", 1)[0] for name, t in result["training"].items() if t["plateau_step"] is None}
+    variants = settings.get("variants", [])  # (row label, trained row's label, overrides); absent before them
+    capped |= {name for name, row, _ in variants if row in capped}  # a variant runs its row's weights
     lines += [
         "",
         f"## Table II: robustness AUC over σ ∈ {scales} (percent; mean over seeds)",
@@ -82,6 +84,9 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
         lines.append(f"| {label} | {difference(auc)} | {detectable(auc)} | {verdict_of(auc, is_capped)} | "
                      f"{difference(s0)} | {verdict_of(s0, is_capped)} |")  # fmt: skip
     lines += ["", NOTE]
+    if variants:
+        lines += ["", "## Execution variants against their trained row (same weights, same episodes)", "",
+                  *variant_lines(pooled, scales, variants, capped)]  # fmt: skip
     lines += [
         "",
         "## Table III: skills on the held-out demos (skill posterior q(δ|z,u))",
@@ -161,6 +166,22 @@ def targets(means: dict[str, float], comparison: dict, skills: dict[str, Any]) -
         lines.append(f"- Table III direction, {what} than MDN: LatentFB − MDN {d['mean']:+.3f} {ci} (seed-level) → "
                      f"{met[d['mean'] > 0]} on the point estimate (the interval: {told})")  # fmt: skip
     return lines
+
+
+def variant_lines(pooled: dict[str, np.ndarray], scales: list[float], variants: list, capped: set[str]) -> list[str]:
+    """Each execution variant − its trained row, on the same models and episodes (`paired.same_models_difference`).
+    A diagnosis on the evaluation models, never a tuning decision."""
+    lines = ["| variant | overrides | ΔAUC [95% CI] | verdict | Δ success at σ=0 [95% CI] | verdict |",
+             "|---|---|---:|---|---:|---|"]  # fmt: skip
+    for name, row, overrides in variants:
+        d = same_models_difference(pooled[name], pooled[row], scales)
+        auc, s0, is_capped = d["auc"], d["success"][0], bool({name, row} & capped)
+        text = ", ".join(f"{k}={v}" for k, v in overrides)
+        lines.append(f"| {name} − {row} | {text} | {difference(auc)} | {verdict_of(auc, is_capped)} | "
+                     f"{difference(s0)} | {verdict_of(s0, is_capped)} |")  # fmt: skip
+    return [*lines, "", "The interval pairs each model with itself (the models' own seed spread cancels; "
+            "`paired.same_models_difference`). A variant is a diagnosis on the evaluation models: no default is "
+            "chosen from it (a default changes only on tuning seeds, under the tuning rule)."]  # fmt: skip
 
 
 def camera_targets(pooled: dict[str, np.ndarray], scales: list[float], training: dict[str, Any]) -> list[str]:
