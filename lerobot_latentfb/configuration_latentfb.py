@@ -147,6 +147,12 @@ class LatentFBConfig(PreTrainedConfig):
     action_weight: float = 1.0  # weight of E_q[Σ_c q(δ=c|z,u) log p(u|δ=c,z)]
     kl_z_weight: float | None = None  # weight of KL(q(z|o) ‖ p(z)) (paper 1; latentfb default 0.1, HEAD_DEFAULTS)
     kl_delta_weight: float = 1.0  # weight of E_q[KL(q(δ|z,u) ‖ p(δ|z))]
+    # What p(o|z) reconstructs with cameras (the paper does not say): the state and each camera's pooled features
+    # (True), or the state alone (False). Why an option: the pooled features are a learned, detached target with no
+    # fixed scale, and Σ_dec shrinks onto its near-constant dimensions (to the 1e-4 floor: +8 nats each). On the image
+    # benchmark's LatentFB that term grew to ~220 nats per frame against the action's ~6, drove the held-out loss
+    # the plateau rule reads, and spiked (one step: −2500 nats) when the features moved.
+    recon_cameras: bool = True  # the decoder's target o: state ⊕ camera features (True) | the state (False)
     # Not in the paper: issue 17's candidates that act in the first steps, where FetchPush's closed-loop collapse
     # starts (benchmarks/fetchpush/ema, schedule). Both change only the KL(z) term the optimizer sees (latentfb); the
     # logged ELBO stays eq. 14's. KL warm-up (Bowman et al. 2016) lets q(z|o) fit the actions before the prior pulls;
@@ -382,8 +388,13 @@ class LatentFBConfig(PreTrainedConfig):
 
     @property
     def obs_dim(self) -> int:
-        """Width of o, what the decoder reconstructs: the state, then each camera's (detached) features."""
+        """Width of o, what the trunk reads beside the task: the state, then each camera's features."""
         return self.state_dim + len(self.image_keys) * self.image_feature_dim
+
+    @property
+    def recon_dim(self) -> int:
+        """Width of what the decoder p(o|z) reconstructs: o, or the state alone with recon_cameras=False."""
+        return self.obs_dim if self.recon_cameras else self.state_dim
 
     @property
     def action_dim(self) -> int:

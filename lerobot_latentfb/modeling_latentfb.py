@@ -46,7 +46,8 @@ class LatentFB(nn.Module):
         trunk_dim = config.obs_dim + (config.task_embedding_dim if config.uses_task else 0)
         self.backbone = StateBackbone(config.state_keys, trunk_dim, config.hidden_dims, config.n_obs_steps)
         feature_dim = self.backbone.feature_dim
-        self.head = SkillHead(config, feature_dim, config.obs_dim) if config.has_skills else BCHead(config, feature_dim)
+        skills = config.has_skills
+        self.head = SkillHead(config, feature_dim, config.recon_dim) if skills else BCHead(config, feature_dim)
 
     def features(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
         """The current observation vector o (B, D) and the backbone features h."""
@@ -91,12 +92,14 @@ class LatentFB(nn.Module):
 
         The decoder p(o|z) reconstructs the state and the cameras' pooled features with the gradient stopped:
         z must carry what the policy sees, while the image encoder is shaped by the action term alone — its
-        features cannot shrink to make the reconstruction easy. The task is a condition, not reconstructed.
+        features cannot shrink to make the reconstruction easy. With recon_cameras=False it reconstructs the
+        state alone (the config says why). The task is a condition, not reconstructed.
         """
         target, inputs = [state], [state]
         if self.images is not None:
             image_features = self.images(batch)
-            target.append(image_features.detach())
+            if self.config.recon_cameras:
+                target.append(image_features.detach())
             inputs.append(image_features)
         if self.tasks is not None:
             inputs.append(self.tasks(self.task_ids(batch, len(state))))

@@ -59,6 +59,31 @@ def test_decoder_target_holds_the_state_and_detached_camera_features():
     assert policy.model.head.decoder[-1].out_features == 12
 
 
+def test_recon_cameras_false_reconstructs_the_state_alone():
+    """The decoder's target is the state; the trunk still reads the camera, and the recon term is the state's
+    log-likelihood under the decoder (an independent computation of it)."""
+    torch.manual_seed(0)
+    policy = LatentFBPolicy(camera_config(recon_cameras=False))
+    batch = {**camera_batch(), "action": torch.randn(6, 3)}
+    target, trunk_input = policy.model.observation(batch["observation.state"], batch)
+    assert torch.equal(target, batch["observation.state"]) and trunk_input.shape == (6, 4 + 8)
+    head = policy.model.head
+    assert head.decoder[-1].out_features == 4 == policy.config.recon_dim and policy.config.obs_dim == 12
+    h = policy.model.backbone(trunk_input)
+    mean, std = head.encode(h)
+    torch.manual_seed(1)
+    terms = head.loss(h, target, batch["action"])[1]
+    torch.manual_seed(1)
+    z = mean + std * torch.randn((head.n_samples, *mean.shape))  # the loss's reparameterised draw
+    decoded, dec_std = head.decoder(z).double(), torch.nn.functional.softplus(head.decoder_raw_std).double() + 1e-4
+    x = batch["observation.state"].double()
+    expected = (-0.5 * ((x - decoded) / dec_std) ** 2 - dec_std.log() - 0.5 * np.log(2 * np.pi)).sum(-1).mean(0)
+    torch.testing.assert_close(terms["recon"].double(), expected, rtol=1e-5, atol=1e-5)
+    loss, _ = policy.forward(batch)
+    loss.backward()
+    assert policy.model.images.project.weight.grad.abs().sum() > 0  # the camera still shapes the action
+
+
 def test_state_only_policy_builds_no_camera_or_task_modules():
     policy = LatentFBPolicy(small_config())
     assert policy.model.images is None and policy.model.tasks is None
