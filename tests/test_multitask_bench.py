@@ -48,9 +48,12 @@ def test_tiny_multitask_preset_through_the_command(tmp_path, capsys):
     assert len(json.loads((ckpt / "config.json").read_text())["task_names"]) == 2
     md = (out / "RESULTS.md").read_text()
     sections = ("## Table I", "## Table II", "## Paired comparisons with MDN", "## Table III", "## Table IV")
-    for section in (*sections, "## Execution variants against their trained row", "## Targets"):
+    for section in (*sections, "## Table V", "## Execution variants against their trained row", "## Targets"):
         assert section in md
-    assert (out / "skill_usage.png").is_file()
+    assert (out / "skill_usage.png").is_file() and (out / "curves.png").is_file()
+    # Table V reads each model's learning curve: its training log, with LatentFB's ELBO terms
+    assert result["curves"]["LatentFB_s0"][-1]["step"] == result["training"]["LatentFB_s0"]["steps"]
+    assert "recon" in result["curves"]["LatentFB_s0"][0] and "recon" not in result["curves"]["MDN_s0"][0]
     main([*args, "--report_only=true"])  # re-rendered from results.json alone
     assert "re-rendered from results.json" in (out / "RESULTS.md").read_text()
     assert result["reused"] == {"trained": [], "evaluated": []} and "earlier run" not in md

@@ -153,7 +153,8 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
     # its wall time is read as this run's share only.
     reused = [f"{label}_s{seed}" for (label, _, seed), job in zip(models, jobs, strict=True) if reusable(job)]
     ckpts = train_all(jobs, preset.workers, launcher, "train")
-    steps = [json.loads((Path(c).parent / "training_log.json").read_text())["settings"]["steps"] for c in ckpts]
+    logs = [json.loads((Path(c).parent / "training_log.json").read_text()) for c in ckpts]
+    steps = [log["settings"]["steps"] for log in logs]
     # every trained model, then each variant's: its row's models with the overrides (same weights, same steps)
     evaluated = [(label, seed, ckpt, n) for (label, _, seed), ckpt, n in zip(models, ckpts, steps, strict=True)]
     evaluated += [(name, seed, variant(ckpt, overrides, data / "variants" / f"{name}_s{seed}"), n)
@@ -193,10 +194,9 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
             for (label, _, seed), ckpt in zip(models, ckpts, strict=True)
         },  # fmt: skip
         "reused": {"trained": reused, "evaluated": cached},
-        "training": {
-            f"{label}_s{seed}": json.loads((Path(ckpt).parent / "training_log.json").read_text())["settings"]
-            for (label, _, seed), ckpt in zip(models, ckpts, strict=True)
-        },  # fmt: skip
+        "training": {f"{label}_s{seed}": log["settings"] for (label, _, seed), log in zip(models, logs, strict=True)},
+        # every held-out evaluation of every model: its learning curve, with the loss terms of that step's batch
+        "curves": {f"{label}_s{seed}": log["log"] for (label, _, seed), log in zip(models, logs, strict=True)},
         **provenance(command, start, ("lerobot_latentfb",)),
     }
     return save(result, output_dir)

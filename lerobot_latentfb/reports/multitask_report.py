@@ -96,6 +96,16 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
     if "action_error" in result:  # results.json files written before it have no Table IV
         lines += ["", "## Table IV: where the held-out action error comes from (offline, the held-out demos)", "",
                   *action_error_lines(result["action_error"], arms)]  # fmt: skip
+    if "curves" in result:  # results.json files written before it have no Table V
+        lines += [
+            "",
+            "## Table V: training, at the held-out evaluations (every `eval_every` steps)",
+            "",
+            *curve_lines(result["curves"], result["training"]),
+            "",
+            "![learning curves](curves.png)",
+        ]
+        plot_curves(result["curves"], output_dir / "curves.png")
     lines += ["", "## Targets (computed from the tables above)", *targets(means, comparison, result["skills"]),
               *(camera_targets(pooled, scales, result["training"]) if camera else []), "",
               "![skill usage per task](skill_usage.png)", ""]  # fmt: skip
@@ -199,6 +209,42 @@ def camera_targets(pooled: dict[str, np.ndarray], scales: list[float], training:
         f"- LatentFB AUC ≥ BC's: LatentFB − BC {difference(auc)} → "
         f"{target_verdict(auc['difference'] >= 0 and not few, capped)}{few}",
     ]
+
+
+def curve_lines(curves: dict[str, list[dict]], training: dict[str, Any]) -> list[str]:
+    """Table V: per model, its held-out numbers at the kept step and, for LatentFB, the ELBO's reconstruction and
+    action terms (the training batch of that evaluation's step; nats per frame), and the lowest reconstruction term
+    of the run (a spike shows there)."""
+    lines = ["| model | steps (kept) | held-out action MSE | held-out loss | recon term | action term | lowest recon "
+             "term |", "|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
+    for name, log in curves.items():
+        kept = next(row for row in log if row["step"] == training[name]["kept_step"])
+        has_recon = "recon" in kept
+        recon, action = (f"{kept['recon']:.1f}", f"{kept['action']:.1f}") if has_recon else ("—", "—")
+        lowest = f"{min(row['recon'] for row in log):.1f}" if has_recon else "—"
+        lines.append(f"| {name} | {training[name]['steps']} ({kept['step']}) | {kept['val_action_mse']:.3f} | "
+                     f"{kept['val_loss']:.2f} | {recon} | {action} | {lowest} |")  # fmt: skip
+    return [*lines, "", "Held-out: the plateau rule's numbers on the held-out demos (the action MSE of Algorithm 1 in "
+            "normalised units, the head's own loss); the kept step is the one with the lowest held-out action MSE. "
+            "recon = E_q[log p(o|z)], action = E_q[Σ_c q(δ=c|z,u) log p(u|δ=c,z)] (eq. 14), unweighted."]  # fmt: skip
+
+
+def plot_curves(curves: dict[str, list[dict]], path: Path) -> None:
+    """Held-out action MSE per model, and LatentFB's reconstruction term, against training steps."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(13, 4.5))
+    mse, recon = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    for name, log in curves.items():
+        steps = [row["step"] for row in log]
+        mse.plot(steps, [row["val_action_mse"] for row in log], label=name)
+        if "recon" in log[0]:
+            recon.plot(steps, [row["recon"] for row in log], label=name)
+    mse.set(xlabel="training step", ylabel="held-out action MSE (normalised)", yscale="log")
+    recon.set(xlabel="training step", ylabel="recon term E_q[log p(o|z)] (nats per frame)", yscale="symlog")
+    for ax in (mse, recon):
+        ax.legend(fontsize="x-small")
+    fig.savefig(path, dpi=120, bbox_inches="tight")
 
 
 def plot_usage(skills: dict[str, Any], path: Path) -> None:
