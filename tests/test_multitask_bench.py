@@ -81,3 +81,22 @@ def test_tiny_image_preset_trains_camera_policies_and_perturbs_the_camera(tmp_pa
         line = next(line for line in md.splitlines() if line.startswith(f"- {target}"))
         assert "(1 training seed(s): the target needs ≥ 3 per head)" in line and "→ met" not in line, line
     capsys.readouterr()
+
+
+@pytest.mark.slow
+def test_a_tuning_preset_trains_its_rows_on_the_tuning_episodes_and_states_the_decision(tmp_path, capsys):
+    out, work = tmp_path / "out", tmp_path / "work"
+    main(["--benchmark=multitask", "--preset=tiny_recon", f"--output_dir={out}", f"--work_dir={work}"])
+    result = json.loads((out / "results.json").read_text())
+    assert result["decides"] and set(result["success"]) == {"LatentFB", "LatentFB-state-recon"}
+    data = work / "reach-v3+button-press-topdown-v3_2x1_cam16_agent_pos"
+    config = json.loads(
+        (data / "train_runs" / "LatentFB-state-recon_s1" / "pretrained_model" / "config.json").read_text()
+    )
+    assert config["recon_cameras"] is False
+    assert {f.name.split("_s")[0] for f in (data / "eval" / "400000_2x0.0-0.2").iterdir()} == set(result["success"])
+    md = (out / "RESULTS.md").read_text()
+    line = next(line for line in md.splitlines() if line.startswith("- LatentFB-state-recon − LatentFB: AUC"))
+    assert "no verdict" in line  # the tiny models stop at their 10-step cap
+    assert "## Targets" not in md and "## Paired comparisons with LatentFB" in md
+    capsys.readouterr()

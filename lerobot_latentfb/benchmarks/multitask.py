@@ -41,10 +41,15 @@ from lerobot_latentfb.provenance import provenance, started
 from lerobot_latentfb.reports.multitask_report import write_report
 from lerobot_latentfb.training import Plateau
 
-HEADS = {"LatentFB": "latentfb", "MDN": "mdn", "BC": "bc"}  # row label → head; MDN is the comparison's reference
+Row = tuple[str, str, tuple[tuple[str, Any], ...]]  # one trained row: (label, head, policy config overrides)
+ROWS: tuple[Row, ...] = (("LatentFB", "latentfb", ()), ("MDN", "mdn", ()), ("BC", "bc", ()))  # the benchmark's rows
+HEADS = {label: head for label, head, _ in ROWS}  # their label → head; MDN is their comparisons' reference
 MODEL = {"n_skills": 20, "task_encoder": "table", "device": "cpu"}  # shipped head defaults otherwise
 REPO_ID = "local/metaworld"
 TRAIN_SEED, VAL_SEED, EVAL_SEED = 0, TUNING_SEED, HELD_OUT_SEED  # demo seeds, held-out demo seeds, evaluation episodes
+# The tuning presets' episodes, where a decision is made (TUNING_SEED holds this benchmark's held-out demos, EVAL_SEED
+# its evaluation episodes, which decide nothing).
+TUNING_EPISODES = 400_000
 
 
 @dataclass(frozen=True)
@@ -74,6 +79,9 @@ class Preset:
     # (row label, the trained row's label, config overrides). Diagnostics on the evaluation models: the tables show
     # them, and no default is chosen from them (that takes tuning seeds).
     variants: tuple[tuple[str, str, tuple[tuple[str, Any], ...]], ...] = ()
+    rows: tuple[Row, ...] = ROWS  # the trained rows, in report order
+    reference: str = "MDN"  # the row every comparison is against (a tuning preset: the shipped default)
+    episode_seed: int = EVAL_SEED  # the evaluation episodes' first seed; TUNING_EPISODES where the run decides
 
     def env(self) -> MetaworldStateEnvConfig:
         return MetaworldStateEnvConfig(task=self.tasks, episode_length=self.episode_length,
@@ -98,6 +106,12 @@ PRESETS = {
     # sample (§III-B, Skill Execution): the shipped sample_latent=True was a tie on FetchPush's state (−4.0).
     "image_seeds": replace(IMAGE, reference_seeds=3,
                            variants=(("LatentFB-mean-z", "LatentFB", (("sample_latent", False),)),)),
+    # Issue 17 §3's decoder-target candidate, decided here: LatentFB at its default (p(o|z) reconstructs the state and
+    # the camera features) against recon_cameras=False, on 4 tuning training seeds (10 …; the image preset's are 0–2)
+    # and the tuning episodes, the image variant otherwise. The candidate replaces the default only with a seed-level
+    # win larger than the run detects (the report's decision); MDN and BC have no decoder, so no row here.
+    "image_recon": replace(IMAGE, seeds=(10, 11, 12, 13), reference="LatentFB", episode_seed=TUNING_EPISODES,
+                           rows=(ROWS[0], ("LatentFB-state-recon", "latentfb", (("recon_cameras", False),)))),
     # The pipeline in about a minute (tests): two tasks, a few training steps, 30-step episodes.
     "tiny": Preset(tasks="reach-v3,button-press-topdown-v3", demos=2, held_out=1, seeds=(0,), episodes=2,
                    scales=(0.0, 0.2), episode_length=30, batch_size=32, workers=1,
@@ -109,6 +123,9 @@ PRESETS = {
                          noise_keys=("observation.image",),
                          plateau=Plateau(eval_every=5, patience=1, min_steps=5, max_steps=10)),
 }  # fmt: skip
+# The tuning path at the tiny camera size (tests): image_recon's rows, reference and tuning episodes on two seeds.
+PRESETS["tiny_recon"] = replace(PRESETS["tiny_image"], seeds=(0, 1), rows=PRESETS["image_recon"].rows,
+                                reference="LatentFB", episode_seed=TUNING_EPISODES)  # fmt: skip
 
 
 # Where the presets with committed results write them (the others: outputs/multitask/<preset>).
@@ -116,18 +133,20 @@ COMMITTED = {
     "default": Path("benchmarks/multitask"),
     "image": Path("benchmarks/multitask/image"),
     "image_seeds": Path("benchmarks/multitask/image_seeds"),
+    "image_recon": Path("benchmarks/multitask/image_recon"),
 }
 
 
 def trained_models(preset: Preset) -> list[tuple[str, str, int]]:
     """(row label, head, training seed) of every model, in report order; BC on its first `reference_seeds`."""
-    return [(label, head, seed) for label, head in HEADS.items()
+    return [(label, head, seed) for label, head, _ in preset.rows
             for seed in preset.seeds[: preset.reference_seeds if head == "bc" else None]]  # fmt: skip
 
 
-def train_job(head: str, seed: int, train_root: Path, val_root: Path, preset: Preset, out: Path) -> TrainJob:
-    """One model to its held-out plateau on every task's demos."""
-    return TrainJob(head, {**MODEL, **preset.model}, REPO_ID, train_root, out, seed, preset.batch_size,
+def train_job(label: str, seed: int, train_root: Path, val_root: Path, preset: Preset, out: Path) -> TrainJob:
+    """One model of row `label` to its held-out plateau on every task's demos."""
+    head, overrides = next((head, dict(settings)) for row, head, settings in preset.rows if row == label)
+    return TrainJob(head, {**MODEL, **preset.model, **overrides}, REPO_ID, train_root, out, seed, preset.batch_size,
                     plateau=preset.plateau, val_root=val_root)  # fmt: skip
 
 
@@ -147,8 +166,8 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
     collect_demos(preset.env(), train_root, preset.demos, REPO_ID, TRAIN_SEED)
     collect_demos(preset.env(), val_root, preset.held_out, REPO_ID, VAL_SEED)
     models = trained_models(preset)
-    jobs = [train_job(head, seed, train_root, val_root, preset, data / "train_runs" / f"{label}_s{seed}")
-            for label, head, seed in models]  # fmt: skip
+    jobs = [train_job(label, seed, train_root, val_root, preset, data / "train_runs" / f"{label}_s{seed}")
+            for label, _, seed in models]  # fmt: skip
     # What an earlier run of this command left (deterministic training, cached evaluations): the report says it, so
     # its wall time is read as this run's share only.
     reused = [f"{label}_s{seed}" for (label, _, seed), job in zip(models, jobs, strict=True) if reusable(job)]
@@ -160,11 +179,11 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
     evaluated += [(name, seed, variant(ckpt, overrides, data / "variants" / f"{name}_s{seed}"), n)
                   for name, row, overrides in preset.variants
                   for label, seed, ckpt, n in evaluated if label == row]  # fmt: skip
-    cache = data / "eval" / f"{EVAL_SEED}_{preset.episodes}x{'-'.join(map(str, preset.scales))}"
+    cache = data / "eval" / f"{preset.episode_seed}_{preset.episodes}x{'-'.join(map(str, preset.scales))}"
     # one evaluation per model: the file names the steps it was trained for, so a retrained model is new
     eval_files = [cache / f"{label}_s{seed}_{n}steps.json" for label, seed, _, n in evaluated]
     cached = [f"{label}_s{seed}" for (label, seed, _, _), f in zip(evaluated, eval_files, strict=True) if f.is_file()]
-    evals = run_jobs(robustness, [([ckpt], [f"{label}_s{seed}"], preset.env(), preset.scales, EVAL_SEED,
+    evals = run_jobs(robustness, [([ckpt], [f"{label}_s{seed}"], preset.env(), preset.scales, preset.episode_seed,
                                    preset.episodes, train_root, f, False, preset.noise_keys)
                                   for (label, seed, ckpt, _), f in zip(evaluated, eval_files, strict=True)],
                      preset.workers, launcher, "evaluate")  # fmt: skip
@@ -176,7 +195,13 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
     result = {
         "benchmark": "multitask",
         "preset": preset_name,
-        "settings": {**asdict(preset), "heads": HEADS, "model": {**MODEL, **preset.model}, "eval_seed": EVAL_SEED},
+        "settings": {
+            **asdict(preset),
+            "heads": {label: head for label, head, _ in preset.rows},
+            "model": {**MODEL, **preset.model},
+            "eval_seed": preset.episode_seed,
+        },
+        "decides": preset.episode_seed == TUNING_EPISODES,  # a tuning run: its report states the decision
         "tasks": tasks,
         "demos": {
             "train": LeRobotDataset(REPO_ID, root=train_root).num_episodes,

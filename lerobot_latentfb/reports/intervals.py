@@ -33,6 +33,16 @@ def difference(d: dict[str, Any]) -> str:
     return interval(d["difference"], d["low"], d["high"], signed=True)
 
 
+def tuning_decision(arm: str, reference: str, auc: dict[str, Any], capped: bool) -> str:
+    """The seed-level tuning rule's line for one candidate arm against the shipped setting: adopt it only where its
+    AUC gain exceeds what the run detects and its interval lies above 0; a tie goes to the shipped setting; no
+    verdict where a model stopped at the step cap."""
+    wins = auc["detectable"] is not None and auc["difference"] > auc["detectable"] and (auc["low"] or 0.0) > 0
+    pick = f"adopt {arm}" if wins else f"keep {reference} (a tie goes to the shipped setting)"
+    return (f"- {arm} − {reference}: AUC {difference(auc)}, detectable {detectable(auc)} → "
+            + (f"no verdict ({CAPPED})" if capped else pick))  # fmt: skip
+
+
 def target_verdict(met: bool, capped_models: list[str]) -> str:
     """A target's met / NOT met, or no verdict where a model the target reads stopped at its step cap."""
     if capped_models:

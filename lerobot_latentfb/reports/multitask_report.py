@@ -9,7 +9,14 @@ import numpy as np
 from lerobot_latentfb.evaluation.paired import compare, same_models_difference, verdict
 from lerobot_latentfb.evaluation.stats import robustness_auc, wilson_interval
 from lerobot_latentfb.provenance import header, reuse_lines
-from lerobot_latentfb.reports.intervals import NOTE, detectable, difference, target_verdict, verdict_of
+from lerobot_latentfb.reports.intervals import (
+    NOTE,
+    detectable,
+    difference,
+    target_verdict,
+    tuning_decision,
+    verdict_of,
+)
 from lerobot_latentfb.reports.skill_table import skill_difference, table_iii_lines
 
 
@@ -51,12 +58,15 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
     lines.append("| **average** | " + " | ".join(f"**{pct(m)}**" for m in means.values()) + " |")
     aucs = {label: np.mean([[robustness_auc(scales, a[s, k].mean(-1)) for k in range(len(tasks))]
                             for s in range(len(a))], axis=0) for label, a in arms.items()}  # fmt: skip
-    # The seed-level comparisons with MDN: per task, and with the tasks' episodes pooled (each (task, episode) pair
-    # is one episode of the crossed seeds × episodes design).
-    per_task = {task: compare({label: a[:, k] for label, a in arms.items()}, scales, "MDN")["comparisons"]
+    # The seed-level comparisons with the reference row (MDN; a tuning run's shipped default): per task, and with the
+    # tasks' episodes pooled (each (task, episode) pair is one episode of the crossed seeds × episodes design).
+    # Table II contrasts the first other row with it.
+    reference = settings.get("reference", "MDN")
+    contrast = next(label for label in arms if label != reference)
+    per_task = {task: compare({label: a[:, k] for label, a in arms.items()}, scales, reference)["comparisons"]
                 for k, task in enumerate(tasks)}  # fmt: skip
     pooled = {label: a.transpose(0, 2, 1, 3).reshape(a.shape[0], a.shape[2], -1) for label, a in arms.items()}
-    comparison = compare(pooled, scales, "MDN")
+    comparison = compare(pooled, scales, reference)
     capped = {name.rsplit("_s", 1)[0] for name, t in result["training"].items() if t["plateau_step"] is None}
     variants = settings.get("variants", [])  # (row label, trained row's label, overrides); absent before them
     capped |= {name for name, row, _ in variants if row in capped}  # a variant runs its row's weights
@@ -64,23 +74,23 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
         "",
         f"## Table II: robustness AUC over σ ∈ {scales} (percent; mean over seeds)",
         "",
-        "| task | " + " | ".join(arms) + " | LatentFB − MDN [95% CI] |",
+        "| task | " + " | ".join(arms) + f" | {contrast} − {reference} [95% CI] |",
         "|---|" + "---:|" * (len(arms) + 1),
     ]
     for k, task in enumerate(tasks):
-        d = per_task[task]["LatentFB"]["auc"]
+        d = per_task[task][contrast]["auc"]
         lines.append(f"| {task} | " + " | ".join(pct(aucs[label][k]) for label in arms) + f" | {difference(d)} |")
     lines.append("| **average** | " + " | ".join(f"**{pct(comparison['arms'][label]['auc']['mean'])}**"
                                                for label in arms) + " | |")  # fmt: skip
     lines += [
         "",
-        "## Paired comparisons with MDN (all tasks pooled; same episode seeds)",
+        f"## Paired comparisons with {reference} (all tasks pooled; same episode seeds)",
         "",
         "| arm | ΔAUC [95% CI] | detectable | verdict | Δ success at σ=0 [95% CI] | verdict |",
         "|---|---:|---:|---|---:|---|",
     ]
     for label, c in comparison["comparisons"].items():
-        auc, s0, is_capped = c["auc"], c["success"][0], bool({label, "MDN"} & capped)
+        auc, s0, is_capped = c["auc"], c["success"][0], bool({label, reference} & capped)
         lines.append(f"| {label} | {difference(auc)} | {detectable(auc)} | {verdict_of(auc, is_capped)} | "
                      f"{difference(s0)} | {verdict_of(s0, is_capped)} |")  # fmt: skip
     lines += ["", NOTE]
@@ -106,9 +116,19 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
             "![learning curves](curves.png)",
         ]
         plot_curves(result["curves"], output_dir / "curves.png")
-    lines += ["", "## Targets (computed from the tables above)", *targets(means, comparison, result["skills"]),
-              *(camera_targets(pooled, scales, result["training"]) if camera else []), "",
-              "![skill usage per task](skill_usage.png)", ""]  # fmt: skip
+    if result.get("decides"):  # a tuning run (its tuning episodes): the decision, at the training-seed level
+        variant_names = {name for name, _, _ in variants}
+        lines += ["", f"## Tuning decision (tuning seeds and episodes; each row against {reference})", "",
+                  *[tuning_decision(label, reference, d["auc"], bool({label, reference} & capped))
+                    for label, d in comparison["comparisons"].items() if label not in variant_names],
+                  *[f"- {label}: AUC training-seed SD {100 * a['auc']['seed_sd']:.1f} points"
+                    for label, a in comparison["arms"].items() if a["auc"]["seed_sd"] is not None]]  # fmt: skip
+    target_lines = [*(targets(means, comparison, result["skills"]) if {"LatentFB", "MDN"} <= set(arms) else []),
+                    *(camera_targets(pooled, scales, result["training"]) if camera and {"LatentFB", "BC"} <= set(arms)
+                      else [])]  # fmt: skip
+    if target_lines:  # the targets read the benchmark's rows (a tuning run has its decision instead)
+        lines += ["", "## Targets (computed from the tables above)", *target_lines]
+    lines += ["", "![skill usage per task](skill_usage.png)", ""]
     plot_usage(result["skills"], output_dir / "skill_usage.png")
     path = output_dir / "RESULTS.md"
     path.write_text("\n".join(lines))
@@ -251,7 +271,8 @@ def plot_usage(skills: dict[str, Any], path: Path) -> None:
     """Skill usage per task (fraction of each task's held-out steps), one panel per model of seed 0."""
     from matplotlib.figure import Figure
 
-    panels = {n: s for n, s in skills.items() if n.endswith("_s0")} or skills
+    first = min(int(name.rsplit("_s", 1)[1]) for name in skills)  # the first training seed: one panel per row
+    panels = {n: s for n, s in skills.items() if n.endswith(f"_s{first}")}
     n_tasks = len(next(iter(panels.values()))["tasks"])
     fig = Figure(figsize=(8 * len(panels), 1.5 + 0.4 * n_tasks))
     fig.subplots_adjust(wspace=0.6)  # room for the next panel's task names

@@ -17,6 +17,7 @@ from lerobot_latentfb.reports.intervals import (
     difference,
     interval,
     target_verdict,
+    tuning_decision,
     verdict_of,
 )  # fmt: skip
 
@@ -97,11 +98,7 @@ def reliability_targets(result: dict[str, Any], comps: dict[str, dict[str, Any]]
     for arm, d in c["comparisons"].items():
         if c["arms"][arm]["fixed"]:
             continue
-        a = d["auc"]
-        wins = a["detectable"] is not None and a["difference"] > a["detectable"] and (a["low"] or 0.0) > 0
-        pick = f"adopt {arm}" if wins else f"keep {c['reference']} (a tie goes to the shipped setting)"
-        lines.append(f"- {arm} − {c['reference']}: AUC {difference(a)}, detectable {detectable(a)} → "
-                     + (f"no verdict ({CAPPED})" if cap else pick))  # fmt: skip
+        lines.append(tuning_decision(arm, c["reference"], d["auc"], bool(cap)))
     return lines
 
 
