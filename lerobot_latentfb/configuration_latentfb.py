@@ -149,9 +149,9 @@ class LatentFBConfig(PreTrainedConfig):
     kl_delta_weight: float = 1.0  # weight of E_q[KL(q(δ|z,u) ‖ p(δ|z))]
     # What p(o|z) reconstructs with cameras (the paper does not say): the state and each camera's pooled features
     # (True), or the state alone (False). Why an option: the pooled features are a learned, detached target with no
-    # fixed scale, and Σ_dec shrinks onto its near-constant dimensions (to the 1e-4 floor: +8 nats each). On the image
-    # benchmark's LatentFB that term grew to ~220 nats per frame against the action's ~6, drove the held-out loss
-    # the plateau rule reads, and spiked (one step: −2500 nats) when the features moved.
+    # fixed scale, and Σ_dec can shrink onto its near-constant dimensions down to std_floor (+8 nats each), so that
+    # term can outweigh the action term, drive the held-out loss the plateau rule reads, and spike when the features
+    # move (benchmarks/multitask/image_seeds, Table V: LatentFB's recon and action terms; image_recon decides it).
     recon_cameras: bool = True  # the decoder's target o: state ⊕ camera features (True) | the state (False)
     # Not in the paper: issue 17's candidates that act in the first steps, where FetchPush's closed-loop collapse
     # starts (benchmarks/fetchpush/ema, schedule). Both change only the KL(z) term the optimizer sees (latentfb); the
