@@ -41,7 +41,8 @@ from lerobot_latentfb.provenance import provenance, started
 from lerobot_latentfb.reports.multitask_report import write_report
 from lerobot_latentfb.training import Plateau
 
-Row = tuple[str, str, tuple[tuple[str, Any], ...]]  # one trained row: (label, head, policy config overrides)
+Overrides = tuple[tuple[str, Any], ...]  # (policy config field, value) pairs
+Row = tuple[str, str, Overrides]  # one trained row: (label, head, its policy config overrides)
 ROWS: tuple[Row, ...] = (("LatentFB", "latentfb", ()), ("MDN", "mdn", ()), ("BC", "bc", ()))  # the benchmark's rows
 HEADS = {label: head for label, head, _ in ROWS}  # their label → head; MDN is their comparisons' reference
 MODEL = {"n_skills": 20, "task_encoder": "table", "device": "cpu"}  # shipped head defaults otherwise
@@ -78,7 +79,7 @@ class Preset:
     # Execution variants of trained rows, evaluated as rows of their own on the same episodes (no retraining):
     # (row label, the trained row's label, config overrides). Diagnostics on the evaluation models: the tables show
     # them, and no default is chosen from them (that takes tuning seeds).
-    variants: tuple[tuple[str, str, tuple[tuple[str, Any], ...]], ...] = ()
+    variants: tuple[tuple[str, str, Overrides], ...] = ()
     rows: tuple[Row, ...] = ROWS  # the trained rows, in report order
     reference: str = "MDN"  # the row every comparison is against (a tuning preset: the shipped default)
     episode_seed: int = EVAL_SEED  # the evaluation episodes' first seed; TUNING_EPISODES where the run decides
