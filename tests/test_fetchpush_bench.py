@@ -111,8 +111,14 @@ def test_the_headline_compares_every_head_at_its_defaults_at_the_seed_level(tmp_
         outcomes = result["runs"][name]["episode_success"]
         assert [r["failed"] for r in rows] == [len(o) - sum(o) for o in outcomes], name
         assert all(0 <= r["left_goal"] <= r["failed"] for r in rows)
-    failures = md.split("## How the episodes fail")[1].split("## Targets")[0]
+    failures = md.split("## How the episodes fail")[1].split("## Where the held-out")[0]
     assert all(f"| {name} | " in failures for name in result["runs"])
+    # where each model's held-out action error comes from: every model, BC without skill sources
+    assert sorted(result["action_error"]) == sorted(result["runs"])
+    assert set(result["action_error"]["bc_C1_f100_s0"]) == {"executed"}
+    assert all(e["nearest_skill"] <= e["mean_latent"] for n, e in result["action_error"].items() if "bc_" not in n)
+    held_out = md.split("## Where the held-out action error comes from")[1].split("## Targets")[0]
+    assert all(f"| {name} | " in held_out for name in result["runs"])
 
 
 TINY_DEMO = bench.Preset(

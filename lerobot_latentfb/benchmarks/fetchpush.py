@@ -33,7 +33,14 @@ from lerobot_latentfb.benchmarks.fetchpush_arms import (
     train_models,
     variant,
 )  # fmt: skip
-from lerobot_latentfb.benchmarks.jobs import collect_demos, robustness, run_jobs, train, training_summary
+from lerobot_latentfb.benchmarks.jobs import (
+    collect_demos,
+    held_out_action_error,
+    robustness,
+    run_jobs,
+    train,
+    training_summary,
+)
 from lerobot_latentfb.configuration_latentfb import HEAD_DEFAULTS
 from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig, push_failure
 from lerobot_latentfb.errors import LatentFBError
@@ -187,11 +194,17 @@ def run_benchmark(
                              True, preset.seeds, preset.workers, "robustness sweeps", launcher)  # fmt: skip
     per_run = {r.name: evaluated[r.arm.label][r.seed]["policies"][f"{r.arm.label}_s{r.seed}"] for r in unique}
     training = {r.name: training_summary(root / "train" / r.arm.model.with_seed(r.seed).name) for r in unique}
-    # before assemble, which reads the wall time
-    failures = {"failures": failure_modes(unique, arms, preset, root, data["clean"][0], launcher)
-                } if "headline" in experiments else {}  # fmt: skip
+    # the headline's diagnostics, before assemble, which reads the wall time
+    diagnostics = (
+        {
+            "failures": failure_modes(unique, arms, preset, root, data["clean"][0], launcher),
+            "action_error": action_errors(unique, preset, root, data),
+        }
+        if "headline" in experiments
+        else {}
+    )
     result = {**assemble(preset_name, preset, command, start, experiments, per_run, evaluated["expert"][0], training,
-                         data["dart"][1], train_seconds), **failures}  # fmt: skip
+                         data["dart"][1], train_seconds), **diagnostics}  # fmt: skip
     if preset.export_checkpoints:
         export_checkpoints(unique, root, data["clean"][0], output_dir / "checkpoints")
     return save(result, output_dir)
@@ -219,6 +232,20 @@ def failure_modes(runs: list[Run], arms: list[Arm], preset: Preset, root: Path, 
                          if failed else None})  # fmt: skip
         failures[r.name] = rows
     return failures
+
+
+def action_errors(runs: list[Run], preset: Preset, root: Path, data: dict[str, tuple[Path, int]],
+                  ) -> dict[str, dict[str, float]]:  # fmt: skip
+    """Per run, where its held-out action error comes from (`evaluation.action_error`), on the held-out demos its
+    plateau read. Why: the held-out action error does not tell a collapsed LatentFB seed from a good one; this says
+    whether the switcher's choices do (seconds per model, offline)."""
+    errors = {}
+    for r in runs:
+        model = r.arm.model.with_seed(r.seed)
+        job = train_job(model, preset.protocol, *data[model.data], root / "train" / model.name)
+        errors[r.name] = held_out_action_error(job.out / "pretrained_model", REPO_ID, job.val_root or job.root,
+                                               job.val_episodes)  # fmt: skip
+    return errors
 
 
 def assemble(preset_name: str, preset: Preset, command: str, start: dict[str, Any], experiments: dict[str, list[Run]],

@@ -251,10 +251,12 @@ def closed_loop_selection(run_dir: Path, env: EnvConfig, scales: tuple[float, ..
             "success_per_scale": [policy["success"] for policy in policies]}  # fmt: skip
 
 
-def held_out_action_error(ckpt: Path, repo_id: str, val_root: Path) -> dict[str, float]:
-    """Where one model's held-out action error comes from (`evaluation.action_error`), on the demos of `val_root`."""
+def held_out_action_error(ckpt: Path, repo_id: str, val_root: Path, episodes: list[int] | None = None,
+                          ) -> dict[str, float]:  # fmt: skip
+    """Where one model's held-out action error comes from (`evaluation.action_error`), on the demos of `val_root`
+    (its `episodes`; None: all)."""
     loaded = load_policy("model", ckpt, None, "cpu")
-    return action_error_sources(loaded, LeRobotDataset(repo_id, root=val_root))
+    return action_error_sources(loaded, LeRobotDataset(repo_id, root=val_root, episodes=episodes))
 
 
 def skill_table(ckpt: Path, repo_id: str, val_root: Path) -> dict[str, Any]:

@@ -6,8 +6,9 @@ from typing import Any
 import matplotlib
 import numpy as np
 
-from lerobot_latentfb.evaluation.paired import compare
+from lerobot_latentfb.evaluation.paired import auc_of_curves, compare
 from lerobot_latentfb.provenance import header
+from lerobot_latentfb.reports.action_error_table import action_error_lines
 from lerobot_latentfb.reports.intervals import CAPPED, NOTE, detectable, difference, interval, verdict_of
 
 matplotlib.use("Agg")
@@ -153,6 +154,15 @@ def failure_lines(result: dict[str, Any]) -> list[str]:
                  for r in rows]  # fmt: skip
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return [*lines, ""]
+
+
+def held_out_lines(result: dict[str, Any]) -> list[str]:
+    """Per model: its closed-loop AUC beside where its held-out action error comes from (`fetchpush.action_errors`)."""
+    errors = dict(sorted(result["action_error"].items()))
+    scales, runs = result["noise_scales"], result["runs"]
+    aucs = {name: f"{100 * auc_of_curves(scales, np.mean(runs[name]['episode_success'], -1)):.1f}" for name in errors}
+    return ["## Where the held-out action error comes from (the held-out demos the plateau read)", "",
+            *action_error_lines(errors, aucs, "AUC"), ""]  # fmt: skip
 
 
 def plot_curves(result: dict[str, Any], rows: dict[str, str], path: Path, title: str) -> None:
@@ -301,6 +311,7 @@ def write_results(result: dict[str, Any], output_dir: Path) -> Path:
                   *paired_lines(result, heads, "MDN(20)")]  # fmt: skip
         plot_curves(result, heads, output_dir / "robustness.png", "FetchPush: success vs observation noise")
         lines += failure_lines(result) if "failures" in result else []
+        lines += held_out_lines(result) if "action_error" in result else []
     lines += ["## Targets (from the issue; computed, not typed)", "", *targets(result), ""]
     path = output_dir / "RESULTS.md"
     path.write_text("\n".join(lines))

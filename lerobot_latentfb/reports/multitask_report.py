@@ -9,6 +9,7 @@ import numpy as np
 from lerobot_latentfb.evaluation.paired import compare, same_models_difference, verdict
 from lerobot_latentfb.evaluation.stats import robustness_auc, wilson_interval
 from lerobot_latentfb.provenance import header, reuse_lines
+from lerobot_latentfb.reports.action_error_table import action_error_lines
 from lerobot_latentfb.reports.intervals import (
     NOTE,
     detectable,
@@ -104,8 +105,12 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
         *table_iii_lines(result["skills"]),
     ]
     if "action_error" in result:  # results.json files written before it have no Table IV
-        lines += ["", "## Table IV: where the held-out action error comes from (offline, the held-out demos)", "",
-                  *action_error_lines(result["action_error"], arms)]  # fmt: skip
+        lines += [
+            "",
+            "## Table IV: where the held-out action error comes from (offline, the held-out demos)",
+            "",
+            *action_error_lines(result["action_error"], success_at_zero(result["action_error"], arms)),
+        ]
     if "curves" in result:  # results.json files written before it have no Table V
         lines += [
             "",
@@ -135,29 +140,16 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
     return path
 
 
-ACTION_ERROR_NOTE = (
-    "MSE per action dimension in the policy's normalised units, over every held-out frame (the demo's state, no "
-    "closed loop). executed: the shipped execution (LatentFB: one seeded draw of z ~ q(z|o)); z = μ(o): Algorithm 1 "
-    "on the encoder mean; nearest skill: z = μ(o) and the component mean nearest the demo action (a perfect "
-    "switcher); mixture mean: Σ_c p(δ=c|z) mean_c(z); switch agreement: the share of frames whose executed skill "
-    "argmax p(δ|z) is the posterior's argmax q(δ|z,u). So z = μ(o) − nearest skill is what the switcher's choices "
-    "cost, executed − z = μ(o) what sampling z costs. Success: σ = 0, the model's own episodes (Table I's)."
-)
-
-
-def action_error_lines(errors: dict[str, dict[str, float]], arms: dict[str, np.ndarray]) -> list[str]:
-    """Table IV: per model, its held-out action error by source (`evaluation.action_error`) and its success at σ=0."""
-    lines = ["| model | success at σ=0 | executed | z = μ(o) | nearest skill | mixture mean | switch agreement |",
-             "|---|---:|---:|---:|---:|---:|---:|"]  # fmt: skip
-    seen: dict[str, int] = {}  # a label's models come in its seeds' order, as its rows of `arms`
-    for name, e in errors.items():
+def success_at_zero(names: dict[str, Any], arms: dict[str, np.ndarray]) -> dict[str, str]:
+    """Each model's success at σ = 0 over its episodes (Table I's), by model name `<row label>_s<seed>`; a row's
+    models come in its seeds' order, as its rows of `arms`."""
+    seen: dict[str, int] = {}
+    success = {}
+    for name in names:
         label = name.rsplit("_s", 1)[0]
         seen[label] = seen.get(label, -1) + 1
-        success = pct(arms[label][seen[label]][:, 0].mean())  # (tasks, σ, episodes) → σ = 0
-        cells = [f"{e[k]:.3f}" if k in e else "—" for k in ("executed", "mean_latent", "nearest_skill", "mixture_mean")]
-        agreement = pct(e["switch_agreement"]) if "switch_agreement" in e else "—"
-        lines.append(f"| {name} | {success} | " + " | ".join(cells) + f" | {agreement} |")
-    return [*lines, "", ACTION_ERROR_NOTE]
+        success[name] = pct(arms[label][seen[label]][:, 0].mean())  # (tasks, σ, episodes) → σ = 0
+    return success
 
 
 def training_lines(training: dict[str, Any], cap: int) -> list[str]:
