@@ -260,7 +260,7 @@ def plot_curves(curves: dict[str, list[dict]], path: Path) -> None:
 
 
 def plot_usage(skills: dict[str, Any], path: Path) -> None:
-    """Skill usage per task (fraction of each task's held-out steps), one panel per model of seed 0."""
+    """Skill usage per task (fraction of each task's held-out steps), one panel per row: its first seed's model."""
     from matplotlib.figure import Figure
 
     first = min(int(name.rsplit("_s", 1)[1]) for name in skills)  # the first training seed: one panel per row
