@@ -111,7 +111,11 @@ PRESETS = {
     # the camera features) against recon_cameras=False, on 4 tuning training seeds (10 …; the image preset's are 0–2)
     # and the tuning episodes, the image variant otherwise. The candidate replaces the default only with a seed-level
     # win larger than the run detects (the report's decision); MDN and BC have no decoder, so no row here.
-    "image_recon": replace(IMAGE, seeds=(10, 11, 12, 13), reference="LatentFB", episode_seed=TUNING_EPISODES,
+    # 8 tuning seeds (10–17) and a 40k cap: the first run (seeds 10–13, the image cap of 20k) had two candidate
+    # models stop at the cap still improving, and 4 seeds detect only ~34 points at these seed SDs. The default's
+    # models that plateaued below 20k are the same models under the higher cap (`jobs.reusable`).
+    "image_recon": replace(IMAGE, seeds=tuple(range(10, 18)), reference="LatentFB", episode_seed=TUNING_EPISODES,
+                           plateau=replace(IMAGE.plateau, max_steps=40000),
                            rows=(ROWS[0], ("LatentFB-state-recon", "latentfb", (("recon_cameras", False),)))),
     # The pipeline in about a minute (tests): two tasks, a few training steps, 30-step episodes.
     "tiny": Preset(tasks="reach-v3,button-press-topdown-v3", demos=2, held_out=1, seeds=(0,), episodes=2,
