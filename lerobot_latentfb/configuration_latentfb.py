@@ -147,12 +147,13 @@ class LatentFBConfig(PreTrainedConfig):
     action_weight: float = 1.0  # weight of E_q[Σ_c q(δ=c|z,u) log p(u|δ=c,z)]
     kl_z_weight: float | None = None  # weight of KL(q(z|o) ‖ p(z)) (paper 1; latentfb default 0.1, HEAD_DEFAULTS)
     kl_delta_weight: float = 1.0  # weight of E_q[KL(q(δ|z,u) ‖ p(δ|z))]
-    # What p(o|z) reconstructs with cameras (the paper does not say): the state and each camera's pooled features
-    # (True), or the state alone (False). Why an option: the pooled features are a learned, detached target with no
-    # fixed scale, and Σ_dec can shrink onto its near-constant dimensions down to std_floor (+8 nats each), so that
-    # term can outweigh the action term, drive the held-out loss the plateau rule reads, and spike when the features
-    # move (benchmarks/multitask/image_seeds, Table V: LatentFB's recon and action terms; image_recon decides it).
-    recon_cameras: bool = True  # the decoder's target o: state ⊕ camera features (True) | the state (False)
+    # What p(o|z) reconstructs with cameras (the paper does not say): the state alone (False, the default), or the
+    # state and each camera's pooled features (True, the default until the image_recon tuning run). Why: the pooled
+    # features are a learned, detached target with no fixed scale, and Σ_dec can shrink onto its near-constant
+    # dimensions down to std_floor (+8 nats each), so that term outweighed the action term, drove the held-out loss
+    # the plateau rule reads, and spiked when the features moved (benchmarks/multitask/image_seeds, Table V). False
+    # won the tuning run by more than it detects (benchmarks/multitask/image_recon, 8 tuning seeds per arm).
+    recon_cameras: bool = False  # the decoder's target o: the state (False) | state ⊕ camera features (True)
     # Not in the paper: issue 17's candidates that act in the first steps, where FetchPush's closed-loop collapse
     # starts (benchmarks/fetchpush/ema, schedule). Both change only the KL(z) term the optimizer sees (latentfb); the
     # logged ELBO stays eq. 14's. KL warm-up (Bowman et al. 2016) lets q(z|o) fit the actions before the prior pulls;

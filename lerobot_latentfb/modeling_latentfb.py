@@ -90,10 +90,10 @@ class LatentFB(nn.Module):
     def observation(self, state: Tensor, batch: dict) -> tuple[Tensor, Tensor]:
         """(o, trunk input) with cameras and / or a task.
 
-        The decoder p(o|z) reconstructs the state and the cameras' pooled features with the gradient stopped:
-        z must carry what the policy sees, while the image encoder is shaped by the action term alone — its
-        features cannot shrink to make the reconstruction easy. With recon_cameras=False it reconstructs the
-        state alone (the config says why). The task is a condition, not reconstructed.
+        The decoder p(o|z) reconstructs the state (recon_cameras=False, the default: the config says why). With
+        recon_cameras=True it also reconstructs the cameras' pooled features with the gradient stopped: z must then
+        carry what the policy sees, while the image encoder is shaped by the action term alone — its features
+        cannot shrink to make the reconstruction easy. The task is a condition, not reconstructed.
         """
         target, inputs = [state], [state]
         if self.images is not None:

@@ -49,8 +49,8 @@ def test_camera_and_task_policy_trains_and_acts(head):
     assert action.shape == (1, 3) and torch.isfinite(action).all()
 
 
-def test_decoder_target_holds_the_state_and_detached_camera_features():
-    policy = LatentFBPolicy(camera_config())
+def test_recon_cameras_true_holds_the_state_and_detached_camera_features():
+    policy = LatentFBPolicy(camera_config(recon_cameras=True))
     batch = camera_batch()
     target, trunk_input = policy.model.observation(batch["observation.state"], batch)
     assert target.shape == (6, 4 + 8) == (6, policy.config.obs_dim)

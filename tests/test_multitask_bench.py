@@ -5,16 +5,21 @@ import json
 import numpy as np
 import pytest
 
-from lerobot_latentfb.benchmarks.multitask import HEADS, PRESETS, trained_models
+from lerobot_latentfb.benchmarks.jobs import reusable, same_config
+from lerobot_latentfb.benchmarks.multitask import HEADS, PRESETS, train_job, trained_models
 from lerobot_latentfb.scripts.bench import main
 
 
 def test_image_seeds_adds_bc_seeds_to_the_image_variants_models():
-    """Issue 17 §3's baseline trains BC on 3 seeds, and its other models are the image preset's (shared cache)."""
+    """Issue 17 §3's baseline trains BC on 3 seeds and the old recon_cameras default; its other models are the image
+    preset's (shared cache)."""
     image, seeds = trained_models(PRESETS["image"]), trained_models(PRESETS["image_seeds"])
     assert [m for m in seeds if m[1] == "bc"] == [("BC", "bc", s) for s in (0, 1, 2)]
-    assert [m for m in seeds if m[1] != "bc" or m[2] == 0] == image
-    added = ("reference_seeds", "variants")  # the variants run the trained models again: no model of their own
+    assert [m for m in seeds if m[0] == "LatentFB-camera-recon"] == [
+        ("LatentFB-camera-recon", "latentfb", s) for s in (0, 1, 2)
+    ]
+    assert [m for m in seeds if m[0] != "LatentFB-camera-recon" and (m[1] != "bc" or m[2] == 0)] == image
+    added = ("reference_seeds", "variants", "rows")  # the variants run the trained models again: no models of theirs
     assert {k: v for k, v in vars(PRESETS["image_seeds"]).items() if k not in added} == {
         k: v for k, v in vars(PRESETS["image"]).items() if k not in added
     }
@@ -62,6 +67,16 @@ def test_tiny_multitask_preset_through_the_command(tmp_path, capsys):
     assert again["success"] == result["success"] and again["reused"]["trained"] == list(result["training"])
     assert "LatentFB-mean-z_s0" in again["reused"]["evaluated"]
     assert "read from an earlier run of this command" in (out / "RESULTS.md").read_text()
+    # a model trained under another default of a field its job does not name is a different model: not reused
+    data = work / "reach-v3+button-press-topdown-v3_2x1"
+    job = train_job("LatentFB", 0, data / "train", data / "val", preset, data / "train_runs" / "LatentFB_s0")
+    assert "recon_cameras" not in job.settings and same_config(job) and reusable(job)
+    saved = json.loads((job.checkpoint / "config.json").read_text())
+    (job.checkpoint / "config.json").write_text(json.dumps({**saved, "recon_cameras": not saved["recon_cameras"]}))
+    assert not same_config(job) and not reusable(job)
+    # and one saved before a field existed: which value reproduces it is unknown, so it is trained again
+    (job.checkpoint / "config.json").write_text(json.dumps({k: v for k, v in saved.items() if k != "recon_cameras"}))
+    assert not same_config(job) and not reusable(job)
     capsys.readouterr()
 
 
@@ -88,7 +103,7 @@ def test_a_tuning_preset_trains_its_rows_on_the_tuning_episodes_and_states_the_d
     out, work = tmp_path / "out", tmp_path / "work"
     main(["--benchmark=multitask", "--preset=tiny_recon", f"--output_dir={out}", f"--work_dir={work}"])
     result = json.loads((out / "results.json").read_text())
-    assert result["decides"] and set(result["success"]) == {"LatentFB", "LatentFB-state-recon"}
+    assert result["decides"] and set(result["success"]) == {"LatentFB-camera-recon", "LatentFB-state-recon"}
     data = work / "reach-v3+button-press-topdown-v3_2x1_cam16_agent_pos"
     config = json.loads(
         (data / "train_runs" / "LatentFB-state-recon_s1" / "pretrained_model" / "config.json").read_text()
@@ -96,7 +111,8 @@ def test_a_tuning_preset_trains_its_rows_on_the_tuning_episodes_and_states_the_d
     assert config["recon_cameras"] is False
     assert {f.name.split("_s")[0] for f in (data / "eval" / "400000_2x0.0-0.2").iterdir()} == set(result["success"])
     md = (out / "RESULTS.md").read_text()
-    line = next(line for line in md.splitlines() if line.startswith("- LatentFB-state-recon − LatentFB: AUC"))
+    prefix = "- LatentFB-state-recon − LatentFB-camera-recon: AUC"
+    line = next(line for line in md.splitlines() if line.startswith(prefix))
     assert "no verdict" in line  # the tiny models stop at their 10-step cap
-    assert "## Targets" not in md and "## Paired comparisons with LatentFB" in md
+    assert "## Targets" not in md and "## Paired comparisons with LatentFB-camera-recon" in md
     capsys.readouterr()

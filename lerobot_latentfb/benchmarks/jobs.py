@@ -21,8 +21,10 @@ from pathlib import Path
 from typing import Any
 
 import datasets
+import draccus
 import numpy as np
 import torch
+from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.envs.configs import EnvConfig
 from lerobot.policies.factory import make_policy_config
@@ -125,11 +127,33 @@ class TrainJob:
         return json.loads(json.dumps(fields, default=str))
 
 
+def job_config(job: TrainJob) -> PreTrainedConfig:
+    """The policy config `job` trains: LatentFBConfig's head and settings, or another LeRobot policy type's."""
+    if job.policy_type == "latentfb":
+        return LatentFBConfig(head=job.head, **job.settings)
+    return make_policy_config(job.policy_type, **job.settings)
+
+
+# Config fields that training fills in from the dataset, so a fresh config cannot know them.
+DATA_FIELDS = ("input_features", "output_features", "task_names")
+
+
+def same_config(job: TrainJob) -> bool:
+    """The saved model's config.json agrees with the config `job` resolves to today on every field. A job names only
+    its settings, so a default changed since it was trained (recon_cameras, say) would otherwise reuse a model trained
+    under the old one. A field the saved config lacks (added since) is a mismatch too: which value reproduces the old
+    model is not known here, so the model is trained again."""
+    fresh = json.loads(json.dumps(draccus.encode(job_config(job), PreTrainedConfig)))
+    saved = json.loads((job.checkpoint / "config.json").read_text())
+    return all(k in saved and fresh[k] == saved[k] for k in fresh if k not in DATA_FIELDS)
+
+
 def reusable(job: TrainJob) -> bool:
-    """A finished model counts for `job`: trained from the same job, or from one that differs only in the plateau's
-    step cap while it stopped at its plateau below this cap (training is deterministic, so it is the same model)."""
+    """A finished model counts for `job`: trained from the same job under today's config defaults (`same_config`),
+    or from one that differs only in the plateau's step cap while it stopped at its plateau below this cap (training
+    is deterministic, so it is the same model)."""
     saved = job.out / JOB_FILE
-    if not (job.checkpoint / "model.safetensors").is_file() or not saved.is_file():
+    if not (job.checkpoint / "model.safetensors").is_file() or not saved.is_file() or not same_config(job):
         return False
     was, now = json.loads(saved.read_text()), job.describe()
     if was == now:
@@ -154,12 +178,9 @@ def train(job: TrainJob) -> Path:
         val_set = LeRobotDataset(job.repo_id, root=job.val_root or job.root, episodes=job.val_episodes)
     tmp = job.out.with_name(job.out.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
-    if job.policy_type == "latentfb":
-        config = LatentFBConfig(head=job.head, **job.settings)
-    else:
-        config = make_policy_config(job.policy_type, **job.settings)
-    train_in_memory(config, train_set, job.steps, job.batch_size, job.seed, tmp, job.progress, val_set, job.plateau,
-                    keep_from_min_steps=job.keep_from_min_steps, snapshot_every=job.snapshot_every)  # fmt: skip
+    train_in_memory(job_config(job), train_set, job.steps, job.batch_size, job.seed, tmp, job.progress, val_set,
+                    job.plateau, keep_from_min_steps=job.keep_from_min_steps,
+                    snapshot_every=job.snapshot_every)  # fmt: skip
     (tmp / JOB_FILE).write_text(json.dumps(job.describe(), indent=1))
     shutil.rmtree(job.out, ignore_errors=True)
     tmp.rename(job.out)

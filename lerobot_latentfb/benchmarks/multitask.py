@@ -89,6 +89,8 @@ class Preset:
                                        image_size=self.image_size, state=self.state)  # fmt: skip
 
 
+# LatentFB with the decoder reconstructing the camera features too: recon_cameras' default until image_recon decided it.
+CAMERA_RECON: Row = ("LatentFB-camera-recon", "latentfb", (("recon_cameras", True),))
 # The smaller image variant: LeRobot's metaworld observation (4-d agent_pos + the corner2 camera) at 64², with
 # the camera as the noisy sensor. Three tasks whose object positions vary per episode (the camera must see
 # them), 20 demos each, 150-step episodes (their experts finish in 66–89 on average, 93 at most) and a 20k cap
@@ -105,18 +107,21 @@ PRESETS = {
     # preset's --work_dir: its LatentFB, MDN and BC_s0 models are the same jobs.
     # Its variant: LatentFB on the encoder mean z = μ(o), the paper's "maximum likelihood estimate" beside Algorithm 1's
     # sample (§III-B, Skill Execution): the shipped sample_latent=True was a tie on FetchPush's state (−4.0).
-    "image_seeds": replace(IMAGE, reference_seeds=3,
+    # Its LatentFB-camera-recon row is LatentFB before image_recon decided recon_cameras (the decoder also reconstructs
+    # the camera features): the tuned default checked against the old one on the evaluation seeds.
+    "image_seeds": replace(IMAGE, reference_seeds=3, rows=(*ROWS, CAMERA_RECON),
                            variants=(("LatentFB-mean-z", "LatentFB", (("sample_latent", False),)),)),
-    # Issue 17 §3's decoder-target candidate, decided here: LatentFB at its default (p(o|z) reconstructs the state and
-    # the camera features) against recon_cameras=False, on 4 tuning training seeds (10 …; the image preset's are 0–2)
-    # and the tuning episodes, the image variant otherwise. The candidate replaces the default only with a seed-level
-    # win larger than the run detects (the report's decision); MDN and BC have no decoder, so no row here.
+    # Issue 17 §3's decoder-target candidate, decided here: LatentFB at the default it had (p(o|z) reconstructs the
+    # state and the camera features; the committed results call it LatentFB, the row is explicit since the default
+    # changed) against recon_cameras=False, on tuning training seeds (10 …; the image preset's are 0–2) and the tuning
+    # episodes, the image variant otherwise. The candidate replaces the default only with a seed-level win larger than
+    # the run detects (the report's decision); MDN and BC have no decoder, so no row here.
     # 8 tuning seeds (10–17) and a 40k cap: the first run (seeds 10–13, the image cap of 20k) had two candidate
     # models stop at the cap still improving, and 4 seeds detect only ~34 points at these seed SDs. The default's
     # models that plateaued below 20k are the same models under the higher cap (`jobs.reusable`).
-    "image_recon": replace(IMAGE, seeds=tuple(range(10, 18)), reference="LatentFB", episode_seed=TUNING_EPISODES,
+    "image_recon": replace(IMAGE, seeds=tuple(range(10, 18)), reference=CAMERA_RECON[0], episode_seed=TUNING_EPISODES,
                            plateau=replace(IMAGE.plateau, max_steps=40000),
-                           rows=(ROWS[0], ("LatentFB-state-recon", "latentfb", (("recon_cameras", False),)))),
+                           rows=(CAMERA_RECON, ("LatentFB-state-recon", "latentfb", (("recon_cameras", False),)))),
     # The pipeline in about a minute (tests): two tasks, a few training steps, 30-step episodes.
     "tiny": Preset(tasks="reach-v3,button-press-topdown-v3", demos=2, held_out=1, seeds=(0,), episodes=2,
                    scales=(0.0, 0.2), episode_length=30, batch_size=32, workers=1,
@@ -130,7 +135,7 @@ PRESETS = {
 }  # fmt: skip
 # The tuning path at the tiny camera size (tests): image_recon's rows, reference and tuning episodes on two seeds.
 PRESETS["tiny_recon"] = replace(PRESETS["tiny_image"], seeds=(0, 1), rows=PRESETS["image_recon"].rows,
-                                reference="LatentFB", episode_seed=TUNING_EPISODES)  # fmt: skip
+                                reference=CAMERA_RECON[0], episode_seed=TUNING_EPISODES)  # fmt: skip
 
 
 # Where the presets with committed results write them (the others: outputs/multitask/<preset>).
