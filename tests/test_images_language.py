@@ -84,6 +84,19 @@ def test_recon_cameras_false_reconstructs_the_state_alone():
     assert policy.model.images.project.weight.grad.abs().sum() > 0  # the camera still shapes the action
 
 
+def test_a_camera_checkpoint_from_before_recon_cameras_names_the_field_to_add(tmp_path):
+    """Such a checkpoint's decoder reconstructs the camera features, and its config.json has no recon_cameras, which
+    now reads as false: loading it says which field to add, and with it the checkpoint loads."""
+    LatentFBPolicy(camera_config(recon_cameras=True)).save_pretrained(tmp_path)
+    config = json.loads((tmp_path / "config.json").read_text())
+    del config["recon_cameras"]
+    (tmp_path / "config.json").write_text(json.dumps(config))
+    with raises('add "recon_cameras": true'):
+        LatentFBPolicy.from_pretrained(tmp_path)
+    (tmp_path / "config.json").write_text(json.dumps({**config, "recon_cameras": True}))
+    assert LatentFBPolicy.from_pretrained(tmp_path).config.recon_cameras
+
+
 def test_state_only_policy_builds_no_camera_or_task_modules():
     policy = LatentFBPolicy(small_config())
     assert policy.model.images is None and policy.model.tasks is None
