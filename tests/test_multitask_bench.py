@@ -1,6 +1,7 @@
 """latentfb-bench --benchmark=multitask: the MetaWorld multi-task pipeline end to end at its tiny preset."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -19,10 +20,11 @@ def test_image_seeds_adds_bc_seeds_to_the_image_variants_models():
         ("LatentFB-camera-recon", "latentfb", s) for s in (0, 1, 2)
     ]
     assert [m for m in seeds if m[0] != "LatentFB-camera-recon" and (m[1] != "bc" or m[2] == 0)] == image
-    added = ("reference_seeds", "variants", "rows")  # the variants run the trained models again: no models of theirs
+    added = ("reference_seeds", "variants", "rows", "plateau")  # the variants run the trained models again
     assert {k: v for k, v in vars(PRESETS["image_seeds"]).items() if k not in added} == {
         k: v for k, v in vars(PRESETS["image"]).items() if k not in added
     }
+    assert PRESETS["image_seeds"].plateau == replace(PRESETS["image"].plateau, max_steps=40000)
     assert PRESETS["image_seeds"].variants == (("LatentFB-mean-z", "LatentFB", (("sample_latent", False),)),)
 
 

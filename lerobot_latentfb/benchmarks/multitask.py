@@ -108,8 +108,10 @@ PRESETS = {
     # Its variant: LatentFB on the encoder mean z = μ(o), the paper's "maximum likelihood estimate" beside Algorithm 1's
     # sample (§III-B, Skill Execution): the shipped sample_latent=True was a tie on FetchPush's state (−4.0).
     # Its LatentFB-camera-recon row is LatentFB before image_recon decided recon_cameras (the decoder also reconstructs
-    # the camera features): the tuned default checked against the old one on the evaluation seeds.
+    # the camera features): the tuned default checked against the old one on the evaluation seeds. A 40k cap, as
+    # image_recon's: at the image cap of 20k two MDN models and a LatentFB model at the new default stopped at it.
     "image_seeds": replace(IMAGE, reference_seeds=3, rows=(*ROWS, CAMERA_RECON),
+                           plateau=replace(IMAGE.plateau, max_steps=40000),
                            variants=(("LatentFB-mean-z", "LatentFB", (("sample_latent", False),)),)),
     # Issue 17 §3's decoder-target candidate, decided here: LatentFB at the default it had (p(o|z) reconstructs the
     # state and the camera features; the committed results call it LatentFB, the row is explicit since the default
