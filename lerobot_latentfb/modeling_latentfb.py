@@ -432,10 +432,12 @@ class LatentFBPolicy(PreTrainedPolicy):
         if found != expected:
             missing = sorted(set(expected) - set(found))
             unexpected = sorted(set(found) - set(expected))
-            shapes = [f"{k}: {found[k]} vs {expected[k]}" for k in expected if k in found and found[k] != expected[k]]
+            mismatched = [k for k in expected if k in found and found[k] != expected[k]]
+            shapes = [f"{k}: {found[k]} vs {expected[k]}" for k in mismatched]
             fix = ("load the checkpoint with its own config.json (do not override head, n_skills, latent_dim or "
                    "hidden_dims), or retrain")  # fmt: skip
-            if any(".decoder" in s for s in shapes) and model.config.image_features and not model.config.recon_cameras:
+            decoder = any(".decoder" in k for k in mismatched)
+            if decoder and model.config.image_features and not model.config.recon_cameras:
                 # the decoder's width is recon_dim: weights that reconstruct the camera features too (the default
                 # before recon_cameras defaulted to false), and a config.json without the field reads as false
                 fix = 'the weights reconstruct the camera features: add "recon_cameras": true to its config.json'

@@ -99,6 +99,9 @@ IMAGE = Preset(tasks="button-press-topdown-v3,drawer-open-v3,drawer-close-v3", d
                batch_size=64, image_size=64, state="agent_pos",
                model={"vision_backbone": "small_cnn", "crop_shape": (56, 56)}, noise_keys=("observation.image",),
                plateau=Plateau(eval_every=500, min_steps=2000, max_steps=20000))  # fmt: skip
+# The cap of the image presets that decide or report LatentFB at recon_cameras=False: its models and two MDN models
+# stopped at the image cap of 20k while still improving (image_recon's first run, image_seeds).
+IMAGE_CAP_40K = replace(IMAGE.plateau, max_steps=40000)
 PRESETS = {
     "default": Preset(),  # the committed benchmarks/multitask results
     "image": IMAGE,
@@ -111,7 +114,7 @@ PRESETS = {
     # the camera features): the tuned default checked against the old one on the evaluation seeds. A 40k cap, as
     # image_recon's: at the image cap of 20k two MDN models and a LatentFB model at the new default stopped at it.
     "image_seeds": replace(IMAGE, reference_seeds=3, rows=(*ROWS, CAMERA_RECON),
-                           plateau=replace(IMAGE.plateau, max_steps=40000),
+                           plateau=IMAGE_CAP_40K,
                            variants=(("LatentFB-mean-z", "LatentFB", (("sample_latent", False),)),)),
     # Issue 17 §3's decoder-target candidate, decided here: LatentFB at the default it had (p(o|z) reconstructs the
     # state and the camera features; the committed results call it LatentFB, the row is explicit since the default
@@ -122,7 +125,7 @@ PRESETS = {
     # models stop at the cap still improving, and 4 seeds detect only ~34 points at these seed SDs. The default's
     # models that plateaued below 20k are the same models under the higher cap (`jobs.reusable`).
     "image_recon": replace(IMAGE, seeds=tuple(range(10, 18)), reference=CAMERA_RECON[0], episode_seed=TUNING_EPISODES,
-                           plateau=replace(IMAGE.plateau, max_steps=40000),
+                           plateau=IMAGE_CAP_40K,
                            rows=(CAMERA_RECON, ("LatentFB-state-recon", "latentfb", (("recon_cameras", False),)))),
     # The pipeline in about a minute (tests): two tasks, a few training steps, 30-step episodes.
     "tiny": Preset(tasks="reach-v3,button-press-topdown-v3", demos=2, held_out=1, seeds=(0,), episodes=2,
