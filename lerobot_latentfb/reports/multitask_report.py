@@ -20,6 +20,8 @@ from lerobot_latentfb.reports.intervals import (
 )
 from lerobot_latentfb.reports.skill_table import skill_difference, table_iii_lines
 
+LINE_STYLES = ("-", "--", ":", "-.")  # curves.png: one per training seed (the colour is the row)
+
 
 def pct(x: float) -> str:
     return f"{100 * x:.1f}"
@@ -242,16 +244,21 @@ def curve_lines(curves: dict[str, list[dict]], training: dict[str, Any]) -> list
 
 
 def plot_curves(curves: dict[str, list[dict]], path: Path) -> None:
-    """Held-out action MSE per model, and LatentFB's reconstruction term, against training steps."""
+    """Held-out action MSE per model, and LatentFB's reconstruction term, against training steps: one colour per row
+    (matplotlib's cycle repeats after 10 lines, and a preset has more models than that), one line style per seed."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(13, 4.5))
     mse, recon = fig.add_subplot(1, 2, 1), fig.add_subplot(1, 2, 2)
+    rows = list(dict.fromkeys(name.rsplit("_s", 1)[0] for name in curves))
+    seeds = sorted({int(name.rsplit("_s", 1)[1]) for name in curves})
     for name, log in curves.items():
+        label, seed = name.rsplit("_s", 1)
+        style = {"color": f"C{rows.index(label) % 10}", "linestyle": LINE_STYLES[seeds.index(int(seed)) % 4]}
         steps = [row["step"] for row in log]
-        mse.plot(steps, [row["val_action_mse"] for row in log], label=name)
+        mse.plot(steps, [row["val_action_mse"] for row in log], label=name, **style)
         if "recon" in log[0]:
-            recon.plot(steps, [row["recon"] for row in log], label=name)
+            recon.plot(steps, [row["recon"] for row in log], label=name, **style)
     mse.set(xlabel="training step", ylabel="held-out action MSE (normalised)", yscale="log")
     recon.set(xlabel="training step", ylabel="recon term E_q[log p(o|z)] (nats per frame)", yscale="symlog")
     for ax in (mse, recon):
