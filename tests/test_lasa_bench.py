@@ -79,7 +79,8 @@ def test_tiny_lasa_preset_through_the_command(tmp_path, capsys):
     assert set(result["results"]) == {f"{h}_s{s}" for h in lasa.HEADS for s in preset.seeds}
     for run in result["results"].values():
         held = run["held_out"]
-        assert len(held["success"]) == len(lasa.OBS_SCALES)  # per σ, per episode: every head on the same episodes
+        # per σ, per episode: every head on the same episodes
+        assert len(held["success"]) == len(preset.obs_scales) == len(result["obs_scales"])
         assert len(held["success"][0]) == len(preset.patterns) * preset.held_out_episodes
         assert len(run["perturbed"]["success"][0]) == len(preset.patterns) * preset.perturbed_episodes
         assert all(np.isfinite(held[k][0]).all() for k in ("final_error", "final_displacement", "dtw", "sea"))

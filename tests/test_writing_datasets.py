@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import scipy.io
 import torch
+from conftest import lerobot_train_here
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_latentfb.datasets import character_trajectories as ct
@@ -148,23 +149,17 @@ def test_writing_data_command(tmp_path, velocities):
 @pytest.mark.slow
 @pytest.mark.parametrize("source", ["synthetic", "uci"])
 def test_lerobot_train_trains_on_writing_datasets_with_the_history_encoder(source, tmp_path, velocities):
-    """Both writing datasets train under a real `lerobot-train`, with the paper's LSTM history encoder."""
-    import os
-    import subprocess
-    import sys
-    from pathlib import Path
-
+    """Both writing datasets train under LeRobot's `lerobot-train` main, with the paper's LSTM history encoder. In this
+    process: the dataset is what varies here, and the command's own process is tested in tests/test_lerobot_train.py
+    (a subprocess pays ~10 s of LeRobot's imports)."""
     root = tmp_path / "data"
     if source == "synthetic":
         letters.write_letters_dataset(root, "local/w", ["a", "o"], n_per_letter=2, seed=1)
     else:
         ct.write_character_dataset(make_mat(tmp_path / "m.mat", velocities, [1, 2, 1, 2]), root, "local/w")
-    cmd = [
-        str(Path(sys.executable).with_name("lerobot-train")), "--policy.type=latentfb", "--policy.n_obs_steps=4",
-        "--policy.n_skills=4", "--policy.device=cpu", "--dataset.repo_id=local/w", f"--dataset.root={root}",
-        f"--output_dir={tmp_path / 'run'}", "--steps=3", "--batch_size=8", "--save_freq=3", "--num_workers=0",
-        "--wandb.enable=false",
-    ]  # fmt: skip
-    result = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"}, timeout=300)
-    assert result.returncode == 0, result.stderr[-3000:]
+    lerobot_train_here(
+        "--policy.type=latentfb", "--policy.n_obs_steps=4", "--policy.n_skills=4", "--policy.device=cpu",
+        "--dataset.repo_id=local/w", f"--dataset.root={root}", f"--output_dir={tmp_path / 'run'}", "--steps=3",
+        "--batch_size=8", "--save_freq=3", "--num_workers=0", "--wandb.enable=false",
+    )  # fmt: skip
     assert (tmp_path / "run" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()

@@ -109,6 +109,7 @@ class Preset:
     perturbed_episodes: int = 4  # per pattern: points on the ring around the held-out starts
     workers: int = 2  # parallel processes (one torch thread each)
     field_patterns: tuple[str, ...] = FIELD_PATTERNS  # the streamline panels (patterns of `patterns`)
+    obs_scales: tuple[float, ...] = OBS_SCALES  # the observation-noise σ grid of the held-out and bias sweeps
 
 
 PRESETS = {
@@ -126,6 +127,7 @@ PRESETS = {
         selection_episodes=1,
         batch_size=32,
         field_patterns=("Angle",),
+        obs_scales=(0.0, 0.1),  # two σ: an AUC, at 2 of the 5 sweeps' cost
     ),  # fmt: skip
 }
 
@@ -165,8 +167,8 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
         budgets = raised
     ckpts = [Path(selection[name]["checkpoint"]) for name in names]
     sweeps = {  # name → (env, σ grid, plant σ, episodes per pattern, observation noise kind)
-        "held_out": (env, OBS_SCALES, 0.0, preset.held_out_episodes, "gauss"),
-        "bias": (env, OBS_SCALES, 0.0, preset.held_out_episodes, "bias"),
+        "held_out": (env, preset.obs_scales, 0.0, preset.held_out_episodes, "gauss"),
+        "bias": (env, preset.obs_scales, 0.0, preset.held_out_episodes, "bias"),
         "perturbed": (LasaEnvConfig(task=env.task, start="perturbed"), (0.0,), 0.0, preset.perturbed_episodes, "gauss"),
         **{f"plant_{p:g}": (env, (0.0,), p, preset.held_out_episodes, "gauss") for p in PLANT_SCALES},
     }
@@ -226,7 +228,7 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
         "preset": preset_name,
         "preset_config": asdict(preset),
         "heads": list(HEADS),
-        "obs_scales": list(OBS_SCALES),
+        "obs_scales": list(preset.obs_scales),
         "plant_scales": list(PLANT_SCALES),
         "episode_seed": EVAL_SEED,
         "selection_seed": SELECTION_SEED,
