@@ -54,6 +54,10 @@ HEAD_DEFAULTS = {
 # tuning had it at −68 points. No preset serves interpretability better than robust, so none is named for it.
 PRESET_OVERRIDES = {"robust": {}, "paper": {"latentfb": {"recon_weight": 1.0, "kl_z_weight": 1.0}}}
 EXECUTION_KEYS = ("sample_latent", "sample_action", "skill_persistence", "integral_switch")  # not training
+# Fields added to the config after checkpoints were saved without them: the value each such checkpoint was trained
+# with. `jobs.same_config` reads a missing field as this value, so adding a field whose default reproduces the old
+# behaviour keeps every cached model, while recon_cameras (added with a new default, False) does not.
+PRE_FIELD_VALUES = {"recon_cameras": True, "optimizer_grad_clip_norm": 10.0}
 
 
 @PreTrainedConfig.register_subclass("latentfb")
@@ -180,6 +184,10 @@ class LatentFBConfig(PreTrainedConfig):
     # Training preset (paper: Adam, lr 1e-4, batch 32; the head defaults were tuned at batch 256).
     optimizer_lr: float | None = None  # Adam learning rate η (HEAD_DEFAULTS: 1e-3 or 3e-4)
     optimizer_weight_decay: float = 0.0  # Adam weight decay
+    # Issue 17's "gradient-norm clipping" candidate, a named option: the default is what LeRobot's AdamConfig clips at
+    # (and so what every model so far was trained with); the paper does not say. The trainers log the unclipped norm
+    # (`grad_norm`), so a tuning run can set a clip that acts.
+    optimizer_grad_clip_norm: float = 10.0  # max ‖∇θ‖₂ per step (LeRobot's default)
     # Not in the paper: execute an exponential moving average of the weights, θ̄ ← d θ̄ + (1 − d) θ after every
     # optimizer step (`equations.ema_update`, in LeRobot's `policy.update()` hook), as LeRobot's earlier Diffusion and
     # most current BC work do. Why: FetchPush snapshots 2000 steps apart swing by tens of points of closed-loop AUC
@@ -246,6 +254,10 @@ class LatentFBConfig(PreTrainedConfig):
                 raise LatentFBError(
                     f"policy.{key}", "a positive float", repr(getattr(self, key)), f"pass e.g. --policy.{key}=1e-4"
                 )
+        if not (isinstance(self.optimizer_grad_clip_norm, int | float) and self.optimizer_grad_clip_norm > 0):
+            raise LatentFBError("policy.optimizer_grad_clip_norm", "a positive float (the largest gradient norm a step "
+                                "applies)", repr(self.optimizer_grad_clip_norm),
+                                "pass e.g. --policy.optimizer_grad_clip_norm=10 (LeRobot's default)")  # fmt: skip
         if not self.hidden_dims or any(h < 1 for h in self.hidden_dims):
             raise LatentFBError(
                 "policy.hidden_dims",
@@ -457,7 +469,8 @@ class LatentFBConfig(PreTrainedConfig):
             )
 
     def get_optimizer_preset(self) -> AdamConfig:
-        return AdamConfig(lr=self.optimizer_lr, weight_decay=self.optimizer_weight_decay)
+        return AdamConfig(lr=self.optimizer_lr, weight_decay=self.optimizer_weight_decay,
+                          grad_clip_norm=self.optimizer_grad_clip_norm)  # fmt: skip
 
     def get_scheduler_preset(self) -> LRSchedulerConfig | None:
         """None (a constant η, the paper) unless a warm-up or a decay is set: then LeRobot's pi0 schedule."""

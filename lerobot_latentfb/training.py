@@ -196,7 +196,7 @@ def train_in_memory(
         loss, info = policy.forward(batch)
         optimizer.zero_grad()
         loss.backward()
-        torch.nn.utils.clip_grad_norm_(policy.parameters(), optimizer_cfg.grad_clip_norm)
+        grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), optimizer_cfg.grad_clip_norm)  # unclipped
         optimizer.step()
         if scheduler is not None:
             scheduler.step()
@@ -209,7 +209,8 @@ def train_in_memory(
         if step % every and step != max_steps:
             continue
         info = {k: v for k, v in (info or {}).items() if isinstance(v, int | float)}  # Diffusion's is None
-        row = {"step": step, "loss": loss.item(), **info, **(metrics(policy, val) if val else {})}
+        row = {"step": step, "loss": loss.item(), "grad_norm": grad_norm.item(), **info,
+               **(metrics(policy, val) if val else {})}  # fmt: skip
         log.append(row)
         if plateau is None:
             continue

@@ -76,9 +76,15 @@ def test_tiny_multitask_preset_through_the_command(tmp_path, capsys):
     saved = json.loads((job.checkpoint / "config.json").read_text())
     (job.checkpoint / "config.json").write_text(json.dumps({**saved, "recon_cameras": not saved["recon_cameras"]}))
     assert not same_config(job) and not reusable(job)
-    # and one saved before a field existed: which value reproduces it is unknown, so it is trained again
+    # and one saved before a field existed counts as the value it was trained with (PRE_FIELD_VALUES): recon_cameras
+    # was true then, today's default is false, so it is trained again; the gradient clip was LeRobot's 10, as today
     (job.checkpoint / "config.json").write_text(json.dumps({k: v for k, v in saved.items() if k != "recon_cameras"}))
     assert not same_config(job) and not reusable(job)
+    older = {k: v for k, v in saved.items() if k != "optimizer_grad_clip_norm"}
+    (job.checkpoint / "config.json").write_text(json.dumps(older))
+    assert same_config(job) and reusable(job)
+    (job.checkpoint / "config.json").write_text(json.dumps({k: v for k, v in saved.items() if k != "latent_dim"}))
+    assert not same_config(job)  # a field missing from that table: which value it had is not known
     capsys.readouterr()
 
 

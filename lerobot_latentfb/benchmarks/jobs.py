@@ -30,7 +30,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.policies.factory import make_policy_config
 from tqdm import tqdm
 
-from lerobot_latentfb.configuration_latentfb import LatentFBConfig
+from lerobot_latentfb.configuration_latentfb import PRE_FIELD_VALUES, LatentFBConfig
 from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.action_error import action_error_sources
@@ -141,10 +141,11 @@ DATA_FIELDS = ("input_features", "output_features", "task_names")
 def same_config(job: TrainJob) -> bool:
     """The saved model's config.json agrees with the config `job` resolves to today on every field. A job names only
     its settings, so a default changed since it was trained (recon_cameras, say) would otherwise reuse a model trained
-    under the old one. A field the saved config lacks (added since) is a mismatch too: which value reproduces the old
-    model is not known here, so the model is trained again."""
+    under the old one. A field the saved config lacks (added since) counts as the value the model was trained with
+    (`PRE_FIELD_VALUES`); a field missing from that table is a mismatch: which value reproduces the old model is not
+    known here, so the model is trained again."""
     fresh = json.loads(json.dumps(draccus.encode(job_config(job), PreTrainedConfig)))
-    saved = json.loads((job.checkpoint / "config.json").read_text())
+    saved = {**PRE_FIELD_VALUES, **json.loads((job.checkpoint / "config.json").read_text())}
     return all(k in saved and fresh[k] == saved[k] for k in fresh if k not in DATA_FIELDS)
 
 
