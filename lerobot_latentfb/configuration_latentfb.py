@@ -57,7 +57,8 @@ EXECUTION_KEYS = ("sample_latent", "sample_action", "skill_persistence", "integr
 # Fields added to the config after checkpoints were saved without them: the value each such checkpoint was trained
 # with. `jobs.same_config` reads a missing field as this value, so adding a field whose default reproduces the old
 # behaviour keeps every cached model, while recon_cameras (added with a new default, False) does not.
-PRE_FIELD_VALUES = {"recon_cameras": True, "optimizer_grad_clip_norm": 10.0}
+PRE_FIELD_VALUES = {"recon_cameras": True, "optimizer_grad_clip_norm": 10.0, "switcher_lr_scale": 1.0,
+                    "feedback_lr_scale": 1.0}  # fmt: skip
 
 
 @PreTrainedConfig.register_subclass("latentfb")
@@ -188,6 +189,12 @@ class LatentFBConfig(PreTrainedConfig):
     # (and so what every model so far was trained with); the paper does not say. The trainers log the unclipped norm
     # (`grad_norm`), so a tuning run can set a clip that acts.
     optimizer_grad_clip_norm: float = 10.0  # max ‖∇θ‖₂ per step (LeRobot's default)
+    # Issue 17's "per-group learning rates" candidate, named options (the paper trains every parameter at one η): the
+    # switcher p(δ|z) and the feedback law (goals G, gains K, K^I) at their own share of η; the encoder, decoder, prior
+    # and the std heads stay at η. Why: a collapsed FetchPush seed was good at its early snapshots and lost it while
+    # its held-out action error still fell (benchmarks/fetchpush/ema_cap80k), so the question is which group drifts.
+    switcher_lr_scale: float = 1.0  # η_switcher / η
+    feedback_lr_scale: float = 1.0  # η_{G,K} / η (feedback heads: latentfb, mdn_fb)
     # Not in the paper: execute an exponential moving average of the weights, θ̄ ← d θ̄ + (1 − d) θ after every
     # optimizer step (`equations.ema_update`, in LeRobot's `policy.update()` hook), as LeRobot's earlier Diffusion and
     # most current BC work do. Why: FetchPush snapshots 2000 steps apart swing by tens of points of closed-loop AUC
@@ -258,6 +265,15 @@ class LatentFBConfig(PreTrainedConfig):
             raise LatentFBError("policy.optimizer_grad_clip_norm", "a positive float (the largest gradient norm a step "
                                 "applies)", repr(self.optimizer_grad_clip_norm),
                                 "pass e.g. --policy.optimizer_grad_clip_norm=10 (LeRobot's default)")  # fmt: skip
+        for key in ("switcher_lr_scale", "feedback_lr_scale"):
+            value = getattr(self, key)
+            if not (isinstance(value, int | float) and value > 0):
+                raise LatentFBError(f"policy.{key}", "a positive share of optimizer_lr", repr(value),
+                                    f"pass e.g. --policy.{key}=0.1, or 1 for one η")  # fmt: skip
+        if self.feedback_lr_scale != 1.0 and self.head not in ("latentfb", "mdn_fb"):
+            raise LatentFBError("policy.feedback_lr_scale", "1 unless the head has goals and gains (latentfb, mdn_fb)",
+                                repr(self.feedback_lr_scale),
+                                "drop --policy.feedback_lr_scale, or pass --policy.head=latentfb")  # fmt: skip
         if not self.hidden_dims or any(h < 1 for h in self.hidden_dims):
             raise LatentFBError(
                 "policy.hidden_dims",

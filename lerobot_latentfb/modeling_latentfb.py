@@ -194,8 +194,23 @@ class LatentFBPolicy(PreTrainedPolicy):
         self.training_forwards = 0  # training-mode forward calls: the step a non-finite loss names
         self.reset()
 
-    def get_optim_params(self) -> dict:
-        return self.model.parameters()  # not the moving average's copy
+    def get_optim_params(self) -> list[dict]:
+        """The trained weights (not the moving average's copy) in three groups: the switcher and the feedback law at
+        their shares of η (`switcher_lr_scale`, `feedback_lr_scale`), the rest at η. An empty group is left out. At
+        one η, one group: the optimizer state of a run saved before the groups existed still resumes."""
+        lr = self.config.optimizer_lr
+        if self.config.switcher_lr_scale == 1.0 and self.config.feedback_lr_scale == 1.0:
+            return [{"params": list(self.model.parameters()), "lr": lr}]
+        groups: dict[str, list[nn.Parameter]] = {"rest": [], "switcher": [], "feedback": []}
+        for name, param in self.model.named_parameters():
+            if name.startswith("head.switcher."):
+                groups["switcher"].append(param)
+            elif name in ("head.goals", "head.gains", "head.gains_integral"):
+                groups["feedback"].append(param)
+            else:
+                groups["rest"].append(param)
+        scales = {"rest": 1.0, "switcher": self.config.switcher_lr_scale, "feedback": self.config.feedback_lr_scale}
+        return [{"params": params, "lr": lr * scales[group]} for group, params in groups.items() if params]
 
     @property
     def acting(self) -> LatentFB:

@@ -19,7 +19,8 @@ def test_the_moving_average_follows_the_float64_recursion_and_execution_reads_it
     policy = small_policy(ema_decay=0.9)
     batch = random_batch(16)
     model_params = list(policy.model.parameters())
-    assert {id(p) for p in policy.get_optim_params()} == {id(p) for p in model_params}  # the optimizer: weights only
+    optimized = {id(p) for group in policy.get_optim_params() for p in group["params"]}
+    assert optimized == {id(p) for p in model_params}  # the optimizer: weights only
     assert not any(p.requires_grad for p in policy.ema.parameters())
     reference = [p.detach().double().clone() for p in model_params]
     optimizer = torch.optim.Adam(policy.get_optim_params(), lr=1e-2)

@@ -127,3 +127,15 @@ def test_the_skills8_preset_reuses_earlys_models_on_tuning_seeds_only():
         assert arm.model == early[name].model  # early's seeds 10–13 are not retrained
     preset = PRESETS["skills8"]
     assert preset.episode_seed == TUNING_SEED and min(preset.seeds) == 10 and len(preset.seeds) == 8  # it decides
+
+
+def test_the_lr_groups_preset_reuses_skills8s_reference_and_sets_one_group_per_arm():
+    skills8, groups = fetchpush_options.arms(PRESETS["skills8"]), fetchpush_options.arms(PRESETS["lr_groups"])
+    assert groups["LatentFB"].model == skills8["LatentFB"].model  # one --work_dir: the reference arm is not retrained
+    settings = {name: settings_for(arm.model) for name, arm in groups.items()}
+    assert settings["LatentFB-slowfeedback"]["feedback_lr_scale"] == 0.1
+    assert settings["LatentFB-slowswitcher"]["switcher_lr_scale"] == 0.1
+    assert "switcher_lr_scale" not in settings["LatentFB-slowfeedback"]  # one group per arm
+    assert "feedback_lr_scale" not in settings["LatentFB-slowswitcher"]
+    preset = PRESETS["lr_groups"]
+    assert preset.episode_seed == TUNING_SEED and preset.seeds == PRESETS["skills8"].seeds  # it decides

@@ -99,6 +99,11 @@ EARLY_ARMS = {
 # `early`'s models: one --work_dir, identical jobs). Their combination is left out: its 8 models would not fit the
 # session beside the 12 new ones, and the rule compares each candidate with the shipped arm, not with each other.
 SKILL_ARMS = {name: EARLY_ARMS[name] for name in ("LatentFB", "LatentFB-kmeans", "LatentFB-C10")}
+# Issue 17's "per-group learning rates": the feedback law (goals, gains) and the switcher, each at a tenth of η, against
+# one η. A tenth is set before any run (no tuning-seed log read it): an order of magnitude, enough to slow a group's
+# drift, since a collapsed seed was good at its early snapshots and lost it while its held-out error still fell.
+LR_GROUP_ARMS = {"LatentFB": {}, "LatentFB-slowfeedback": {"feedback_lr_scale": 0.1},
+                 "LatentFB-slowswitcher": {"switcher_lr_scale": 0.1}}  # fmt: skip
 # The reliability design every issue-17 preset below shares (ema's with an 80000-step cap, see ema_cap80k): LatentFB
 # against its arms on 4 tuning seeds and the tuning episodes, Gaussian noise on the quick σ grid, snapshots for
 # closed-loop selection. Each preset that reuses it runs with ema_cap80k's --work_dir, so its shipped models are shared.
@@ -131,6 +136,9 @@ PRESETS = {
     "early": replace(RELIABILITY, arms=EARLY_ARMS),
     # early's design (its --work_dir) with SKILL_ARMS on 8 tuning seeds.
     "skills8": replace(RELIABILITY, seeds=tuple(range(10, 18)), arms=SKILL_ARMS),
+    # skills8's design (8 tuning seeds, its --work_dir: its LatentFB models are this run's reference arm) with
+    # LR_GROUP_ARMS.
+    "lr_groups": replace(RELIABILITY, seeds=tuple(range(10, 18)), arms=LR_GROUP_ARMS),
     "ema_tiny": OptionsPreset(8, TINY_PLATEAU, (10, 11), {"gauss": (0.0, 0.3)}, 2, n_skills=4, val_fraction=0.25,
                               batch_size=32, workers=1, arms={"LatentFB": {}, "LatentFB-EMA": {"ema_decay": 0.9}},
                               episode_seed=TUNING_SEED, snapshot_every=5, selection_episodes=1),
