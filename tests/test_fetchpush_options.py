@@ -139,3 +139,11 @@ def test_the_lr_groups_preset_reuses_skills8s_reference_and_sets_one_group_per_a
     assert "feedback_lr_scale" not in settings["LatentFB-slowswitcher"]
     preset = PRESETS["lr_groups"]
     assert preset.episode_seed == TUNING_SEED and preset.seeds == PRESETS["skills8"].seeds  # it decides
+
+
+def test_the_clip_preset_reuses_the_reference_and_lifts_the_clip_above_every_logged_norm():
+    skills8, clip = fetchpush_options.arms(PRESETS["skills8"]), fetchpush_options.arms(PRESETS["clip"])
+    assert clip["LatentFB"].model == skills8["LatentFB"].model and set(clip) == {"LatentFB", "LatentFB-noclip"}
+    assert settings_for(clip["LatentFB-noclip"].model)["optimizer_grad_clip_norm"] == 1e6
+    assert "optimizer_grad_clip_norm" not in settings_for(clip["LatentFB"].model)  # LeRobot's 10, the default
+    assert PRESETS["clip"].episode_seed == TUNING_SEED and PRESETS["clip"].seeds == PRESETS["skills8"].seeds

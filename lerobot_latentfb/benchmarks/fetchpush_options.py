@@ -104,6 +104,11 @@ SKILL_ARMS = {name: EARLY_ARMS[name] for name in ("LatentFB", "LatentFB-kmeans",
 # drift, since a collapsed seed was good at its early snapshots and lost it while its held-out error still fell.
 LR_GROUP_ARMS = {"LatentFB": {}, "LatentFB-slowfeedback": {"feedback_lr_scale": 0.1},
                  "LatentFB-slowswitcher": {"switcher_lr_scale": 0.1}}  # fmt: skip
+# Issue 17's "gradient-norm clipping": LeRobot's clip at 10 (the shipped default) against none (the paper's Adam), the
+# value set from lr_groups' shipped LatentFB of tuning seed 10 (training_log.json's grad_norm, before this arm ran):
+# its unclipped norm was above 10 at all 38 logged steps (14 to 293, median 158, rising over training), so the default
+# clip binds on every step. 1e6 is four orders above the largest logged norm: no step is clipped.
+CLIP_ARMS = {"LatentFB": {}, "LatentFB-noclip": {"optimizer_grad_clip_norm": 1e6}}
 # The reliability design every issue-17 preset below shares (ema's with an 80000-step cap, see ema_cap80k): LatentFB
 # against its arms on 4 tuning seeds and the tuning episodes, Gaussian noise on the quick σ grid, snapshots for
 # closed-loop selection. Each preset that reuses it runs with ema_cap80k's --work_dir, so its shipped models are shared.
@@ -139,6 +144,8 @@ PRESETS = {
     # skills8's design (8 tuning seeds, its --work_dir: its LatentFB models are this run's reference arm) with
     # LR_GROUP_ARMS.
     "lr_groups": replace(RELIABILITY, seeds=tuple(range(10, 18)), arms=LR_GROUP_ARMS),
+    # The same design and --work_dir with CLIP_ARMS.
+    "clip": replace(RELIABILITY, seeds=tuple(range(10, 18)), arms=CLIP_ARMS),
     "ema_tiny": OptionsPreset(8, TINY_PLATEAU, (10, 11), {"gauss": (0.0, 0.3)}, 2, n_skills=4, val_fraction=0.25,
                               batch_size=32, workers=1, arms={"LatentFB": {}, "LatentFB-EMA": {"ema_decay": 0.9}},
                               episode_seed=TUNING_SEED, snapshot_every=5, selection_episodes=1),
