@@ -2,6 +2,7 @@
 to end, and the reports' targets on known data."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -68,14 +69,23 @@ def test_tiny_ema_preset_decides_on_tuning_seeds_and_episodes(tmp_path, capsys):
     main(["--benchmark=fetchpush", "--preset=ema_tiny", f"--output_dir={out}", f"--work_dir={tmp_path / 'work'}"])
     result = json.loads((out / "results.json").read_text())
     assert result["eval_seed"] == TUNING_SEED
-    assert list(result["arms"]) == ["LatentFB", "LatentFB-EMA", "LatentFB+closed-loop", "LatentFB-EMA+closed-loop"]
+    shipped = ["LatentFB", "LatentFB-EMA", "LatentFB-meanz"]
+    assert list(result["arms"]) == [*shipped, *(f"{name}+closed-loop" for name in shipped)]
     for name in result["arms"]:
         assert sorted(result["outcomes"]["gauss"][name]) == ["10", "11"]  # the tuning training seeds
-    # each model's snapshots (every 5 of its 10 steps) were swept on the selection episodes, the best one evaluated
-    assert result["selection_seed"] == SELECTION_SEED and len(result["selection"]) == 4
-    for name, chosen in result["selection"].items():
+    # LatentFB-meanz differs in execution only: it shares LatentFB's models, trained once
+    assert len(result["training"]) == 4 and set(result["models"].values()) == {"LatentFB", "LatentFB-EMA"}
+    # each arm's snapshots (every 5 of its model's 10 steps) were swept on the selection episodes under that arm's
+    # execution, and the best one is executed so: the shipped LatentFB samples z, LatentFB-meanz takes the mean
+    assert result["selection_seed"] == SELECTION_SEED and len(result["selection"]) == 6
+    for chosen in result["selection"].values():
         assert chosen["steps"] == [5, 10] and chosen["chosen_step"] in (5, 10) and len(chosen["auc"]) == 2
-        assert chosen["checkpoint"].endswith(f"{name}/snapshots/step_{chosen['chosen_step']}")
+        run = tmp_path / "work" / "n8_dart0.3" / "train" / chosen["model"]
+        snapshot = run / "snapshots" / f"step_{chosen['chosen_step']}"
+        weights = Path(chosen["checkpoint"], "model.safetensors").resolve()
+        assert weights == (snapshot / "model.safetensors").resolve()  # the snapshot's own weights
+        sampled = json.loads(Path(chosen["checkpoint"], "config.json").read_text())["sample_latent"]
+        assert sampled == (chosen["arm"] != "LatentFB-meanz")
         # success per σ of every snapshot, whose AUC is the score (a collapse that only noise shows is visible)
         assert [len(r) for r in chosen["success_per_scale"]] == [len(chosen["scales"])] * 2
         assert chosen["auc"] == pytest.approx([auc_of_curves(chosen["scales"], r) for r in chosen["success_per_scale"]])
@@ -83,7 +93,7 @@ def test_tiny_ema_preset_decides_on_tuning_seeds_and_episodes(tmp_path, capsys):
                           "config.json").read_text())["ema_decay"] for name in result["training"]}  # fmt: skip
     assert decays == {0.0, 0.9}
     md = (out / "RESULTS.md").read_text()
-    assert "vs LatentFB-EMA, LatentFB+closed-loop" in md and "## Targets (issue 17)" in md and "TUNING episodes" in md
+    assert "vs LatentFB-EMA, LatentFB-meanz, LatentFB+closed-loop" in md and "## Targets (issue 17)" in md and "TUNING episodes" in md
     assert "## Closed-loop checkpoint selection" in md and (out / "curves.png").is_file()
     assert "Selection success at σ = 0 and at σ = 0.3 (%)" in md
     capsys.readouterr()
@@ -139,6 +149,14 @@ def test_the_lr_groups_preset_reuses_skills8s_reference_and_sets_one_group_per_a
     assert "feedback_lr_scale" not in settings["LatentFB-slowswitcher"]
     preset = PRESETS["lr_groups"]
     assert preset.episode_seed == TUNING_SEED and preset.seeds == PRESETS["skills8"].seeds  # it decides
+
+
+def test_the_meanz_preset_varies_only_the_execution_of_the_shipped_models():
+    clip, meanz = fetchpush_options.arms(PRESETS["clip"]), fetchpush_options.arms(PRESETS["meanz"])
+    assert meanz["LatentFB-meanz"].model == meanz["LatentFB"].model == clip["LatentFB"].model  # nothing retrains
+    assert dict(meanz["LatentFB"].execution)["sample_latent"] is True  # Algorithm 1's z ~ q(z|o), shipped
+    assert "sample_latent" not in dict(meanz["LatentFB-meanz"].execution)  # the trained config's own: the mean z
+    assert PRESETS["meanz"].episode_seed == TUNING_SEED and PRESETS["meanz"].seeds == PRESETS["skills8"].seeds
 
 
 def test_the_clip_preset_reuses_the_reference_and_lifts_the_clip_above_every_logged_norm():

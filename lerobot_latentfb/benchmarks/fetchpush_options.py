@@ -22,7 +22,6 @@ from typing import Any
 from lerobot_latentfb.benchmarks.core import EVAL_SEED, SELECTION_SEED, TUNING_SEED, save
 from lerobot_latentfb.benchmarks.fetchpush_arms import (
     Arm,
-    Model,
     Protocol,
     collect_both,
     eval_cache,
@@ -109,6 +108,12 @@ LR_GROUP_ARMS = {"LatentFB": {}, "LatentFB-slowfeedback": {"feedback_lr_scale": 
 # its unclipped norm was above 10 at all 38 logged steps (14 to 293, median 158, rising over training), so the default
 # clip binds on every step. 1e6 is four orders above the largest logged norm: no step is clipped.
 CLIP_ARMS = {"LatentFB": {}, "LatentFB-noclip": {"optimizer_grad_clip_norm": 1e6}}
+# Algorithm 1's sampled z (LatentFB's shipped execution) against the encoder mean μ(o), on the same trained models
+# (an execution arm: nothing retrains). The study's one-seed tuning called it a tie (−4.0 for the mean). Retested on 8
+# tuning seeds because every +closed-loop arm before `selection_name` executed its snapshot with the mean z (the saved
+# config's), so their gains over the plateau arm mix the selection with this execution change; this preset's four rows
+# (each with and without closed-loop selection) take the two apart.
+MEANZ_ARMS = {"LatentFB": {}, "LatentFB-meanz": {"sample_latent": False}}
 # The reliability design every issue-17 preset below shares (ema's with an 80000-step cap, see ema_cap80k): LatentFB
 # against its arms on 4 tuning seeds and the tuning episodes, Gaussian noise on the quick σ grid, snapshots for
 # closed-loop selection. Each preset that reuses it runs with ema_cap80k's --work_dir, so its shipped models are shared.
@@ -146,8 +151,11 @@ PRESETS = {
     "lr_groups": replace(RELIABILITY, seeds=tuple(range(10, 18)), arms=LR_GROUP_ARMS),
     # The same design and --work_dir with CLIP_ARMS.
     "clip": replace(RELIABILITY, seeds=tuple(range(10, 18)), arms=CLIP_ARMS),
+    # The same design and --work_dir with MEANZ_ARMS: evaluations only, on the shipped LatentFB models.
+    "meanz": replace(RELIABILITY, seeds=tuple(range(10, 18)), arms=MEANZ_ARMS),
     "ema_tiny": OptionsPreset(8, TINY_PLATEAU, (10, 11), {"gauss": (0.0, 0.3)}, 2, n_skills=4, val_fraction=0.25,
-                              batch_size=32, workers=1, arms={"LatentFB": {}, "LatentFB-EMA": {"ema_decay": 0.9}},
+                              batch_size=32, workers=1, arms={"LatentFB": {}, "LatentFB-EMA": {"ema_decay": 0.9},
+                                                              "LatentFB-meanz": {"sample_latent": False}},
                               episode_seed=TUNING_SEED, snapshot_every=5, selection_episodes=1),
 }  # fmt: skip
 
@@ -158,30 +166,41 @@ def arms(preset: OptionsPreset) -> dict[str, Arm]:
             for name, extra in preset.arms.items()}  # fmt: skip
 
 
-def select_snapshots(models: list[Model], preset: OptionsPreset, root: Path, reference: Path,
-                     launcher: str) -> dict[str, dict[str, Any]]:  # fmt: skip
-    """Per model name, its closed-loop checkpoint selection (`jobs.closed_loop_selection`): the Gaussian grid, on
-    `selection_episodes` per σ of the selection episodes (SELECTION_SEED …), never the episodes that score the pick."""
+def selection_name(arm: Arm, seed: int) -> str:
+    """The key of one (arm, training seed)'s closed-loop selection: its model's name for an arm that executes each
+    snapshot as saved, so the selections cached before this key are read under it."""
+    return f"{arm.label}_s{seed}"
+
+
+def select_snapshots(named: dict[str, Arm], chunk: tuple[int, ...], preset: OptionsPreset, root: Path,
+                     reference: Path, launcher: str) -> dict[str, dict[str, Any]]:  # fmt: skip
+    """Per (arm, training seed) (`selection_name`), its closed-loop checkpoint selection (`jobs.closed_loop_selection`)
+    under the arm's execution: the Gaussian grid, on `selection_episodes` per σ of the selection episodes
+    (SELECTION_SEED …), never the episodes that score the pick. Each entry also names its model and arm."""
     scales = preset.scales["gauss"]
     cache = eval_cache(root, SELECTION_SEED, preset.selection_episodes, scales) / "snapshots"
     env = FetchPushEnvConfig(render_mode=None)
-    jobs = [(root / "train" / m.name, env, scales, SELECTION_SEED, preset.selection_episodes, reference,
-             cache / f"{m.name}.json") for m in models]  # fmt: skip
+    picks = [(name, arm, s) for s in chunk for name, arm in named.items()]
+    jobs = [(root / "train" / arm.model.with_seed(s).name, env, scales, SELECTION_SEED, preset.selection_episodes,
+             reference, cache / f"{selection_name(arm, s)}.json", arm.execution) for _, arm, s in picks]  # fmt: skip
     chosen = run_jobs(closed_loop_selection, jobs, preset.workers, launcher, "closed-loop selection")
-    return {m.name: c for m, c in zip(models, chosen, strict=True)}
+    return {selection_name(arm, s): {**c, "model": arm.model.with_seed(s).name, "arm": name}
+            for (name, arm, s), c in zip(picks, chosen, strict=True)}  # fmt: skip
 
 
 def evaluate_selected(named: dict[str, Arm], chunk: tuple[int, ...], selection: dict[str, dict[str, Any]],
                       preset: OptionsPreset, root: Path, reference: Path, kind: str,
                       launcher: str) -> dict[str, dict[int, dict[str, Any]]]:  # fmt: skip
-    """Per selected arm name (an arm's name + SELECTED), {training seed: the sweep of its chosen snapshot}, on the
-    same episodes, noise draws and cache folder as `evaluate_all`'s arms (the chosen step in the file name)."""
+    """Per selected arm name (an arm's name + SELECTED), {training seed: the sweep of its chosen snapshot under the
+    arm's execution}, on the same episodes and noise draws as `evaluate_all`'s arms (the chosen step in the file
+    name). Its own cache folder: the sweeps before `selection_name` ran each chosen snapshot as saved (the mean z),
+    whatever the arm's execution, under the names these sweeps have."""
     scales = preset.scales[kind]
-    cache = eval_cache(root, preset.episode_seed, preset.n_episodes, scales, kind)
+    cache = eval_cache(root, preset.episode_seed, preset.n_episodes, scales, kind) / "selected"
     runs = []
     for name, arm in named.items():
         for s in chunk:
-            chosen = selection[arm.model.with_seed(s).name]
+            chosen = selection[selection_name(arm, s)]
             label = f"{arm.label}{SELECTED}_s{s}"
             runs.append((name + SELECTED, s, Path(chosen["checkpoint"]), label, f"{label}_step{chosen['chosen_step']}"))
     return sweep_runs(runs, scales, preset.episode_seed, preset.n_episodes, reference, cache, kind, preset.workers,
@@ -203,11 +222,12 @@ def run_options(preset_name: str, output_dir: Path, work_dir: Path, command: str
     chunks = [preset.seeds[i : i + preset.seeds_per_chunk] for i in range(0, len(preset.seeds), preset.seeds_per_chunk)]
     selection: dict[str, dict[str, Any]] = {}  # model name → its closed-loop selection
     for chunk in chunks:
-        models = [a.model.with_seed(s) for s in chunk for a in named.values()]
+        # once each: an arm that differs in execution only shares its model with the arm it varies
+        models = list(dict.fromkeys(a.model.with_seed(s) for s in chunk for a in named.values()))
         train_models(models, preset.protocol, data, root, preset.workers, f"training seeds {list(chunk)}", launcher,
                      preset.snapshot_every)  # fmt: skip
         if preset.snapshot_every:
-            selection.update(select_snapshots(models, preset, root, reference, launcher))
+            selection.update(select_snapshots(named, chunk, preset, root, reference, launcher))
         for kind, scales in preset.scales.items():
             evaluated = evaluate_all(list(named.values()), scales, root, preset.episode_seed, preset.n_episodes,
                                      reference, chunk == chunks[0], chunk, preset.workers,
@@ -224,6 +244,10 @@ def run_options(preset_name: str, output_dir: Path, work_dir: Path, command: str
     labels = {name: arm.label for name, arm in named.items()}
     if preset.snapshot_every:
         labels.update({name + SELECTED: arm.label + SELECTED for name, arm in named.items()})
+    model_arms: dict[str, str] = {}  # model name → the first arm that trains it (an execution-only arm shares it)
+    for s in preset.seeds:
+        for name, a in named.items():
+            model_arms.setdefault(a.model.with_seed(s).name, name)
     result = {
         "preset": preset_name, "preset_config": asdict(preset), **provenance(command, start),
         "n_train_episodes": {k: v[1] for k, v in data.items()}, "eval_seed": preset.episode_seed, "arms": labels,
@@ -233,7 +257,7 @@ def run_options(preset_name: str, output_dir: Path, work_dir: Path, command: str
         "scales": {k: list(v) for k, v in preset.scales.items()}, "outcomes": outcomes,
         "training": {a.model.with_seed(s).name: training_summary(root / "train" / a.model.with_seed(s).name)
                      for s in preset.seeds for a in named.values()},
-        "models": {a.model.with_seed(s).name: name for s in preset.seeds for name, a in named.items()},
+        "models": model_arms,
         "selection_seed": SELECTION_SEED, "selection": selection,
     }  # fmt: skip
     return save(result, output_dir)

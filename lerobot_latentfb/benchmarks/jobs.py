@@ -250,16 +250,22 @@ def variant(ckpt: Path, execution: tuple[tuple[str, Any], ...], out: Path) -> Pa
 
 
 def closed_loop_selection(run_dir: Path, env: EnvConfig, scales: tuple[float, ...], seed: int, n_episodes: int,
-                          reference: Path, out: Path) -> dict[str, Any]:  # fmt: skip
+                          reference: Path, out: Path, execution: tuple[tuple[str, Any], ...] = (),
+                          ) -> dict[str, Any]:  # fmt: skip
     """Closed-loop checkpoint selection: every snapshot of a finished run (`TrainJob.snapshot_every`) swept on episodes
     `seed` … (`robustness`, cached in `out`); the one with the highest robustness AUC is chosen, or with one σ in
     `scales` (no AUC) the highest success there (a tie: the earliest). Returns the snapshots' steps, their scores (AUC
     or success) under `criterion`, each snapshot's success per σ (`success_per_scale`: a collapse that only noise shows
-    is visible there), the chosen step and its checkpoint folder."""
+    is visible there), the chosen step and its checkpoint folder. `execution`: the overrides every snapshot is swept
+    and chosen under (an arm's execution: `variant`s of the snapshots, in the run folder, so they never outlive it),
+    so the chosen checkpoint executes as the arm does; () sweeps each snapshot as saved."""
     snapshots = sorted((run_dir / "snapshots").glob("step_*"), key=lambda p: int(p.name.removeprefix("step_")))
     if not snapshots:
         raise LatentFBError(str(run_dir / "snapshots"), "the run's snapshots (step_<n> folders)", "none",
                             "train the job with snapshot_every > 0")  # fmt: skip
+    if execution:
+        variants = run_dir / "variants" / "_".join(f"{k}={v}" for k, v in execution)
+        snapshots = [variant(p, execution, variants / p.name) for p in snapshots]
     result = robustness(snapshots, [p.name for p in snapshots], env, scales, seed, n_episodes, reference, out)
     policies = [result["policies"][p.name] for p in snapshots]
     if len(scales) > 1:

@@ -143,19 +143,28 @@ def plot(result: dict[str, Any], comps: dict[str, dict[str, Any]], path: Path) -
     plt.close(fig)
 
 
+def selected_model(result: dict[str, Any], key: str) -> tuple[str, str]:
+    """The model and the arm of one closed-loop selection; results from before selections were kept per arm key them
+    by model name, one arm per model."""
+    chosen = result["selection"][key]
+    model = chosen.get("model", key)
+    return model, chosen.get("arm", result["models"][model])
+
+
 def plot_curves(result: dict[str, Any], path: Path) -> None:
     """Learning curves of every model: closed-loop AUC of each snapshot on the selection episodes (the chosen one
     starred) and the held-out action error the plateau reads (the kept step crossed), coloured by arm."""
     fig, (closed, held) = plt.subplots(1, 2, figsize=(11, 3.8))
     colours = {name: f"C{i}" for i, name in enumerate(result["arms"])}
-    for model, chosen in result["selection"].items():
-        colour, curve = colours[result["models"][model]], result["training"][model]["curve"]
+    for key, chosen in result["selection"].items():
+        model, arm = selected_model(result, key)
+        colour, curve = colours[arm], result["training"][model]["curve"]
         closed.plot(chosen["steps"], [100 * a for a in chosen["auc"]], color=colour, alpha=0.7, lw=1)
         closed.plot(chosen["chosen_step"], 100 * max(chosen["auc"]), marker="*", ms=10, color=colour)
         held.plot([r["step"] for r in curve], [r["val_action_mse"] for r in curve], color=colour, alpha=0.7, lw=1)
         kept = next(r for r in curve if r["step"] == result["training"][model]["kept_step"])
         held.plot(kept["step"], kept["val_action_mse"], marker="x", ms=8, color=colour)
-    for name in dict.fromkeys(result["models"][model] for model in result["selection"]):
+    for name in dict.fromkeys(selected_model(result, key)[1] for key in result["selection"]):
         closed.plot([], [], color=colours[name], label=name)
     closed.set(xlabel="training step", ylabel="AUC on the selection episodes (%)", ylim=(0, 100),
                title="closed loop, every snapshot (★ chosen)")  # fmt: skip
@@ -167,6 +176,17 @@ def plot_curves(result: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
+def selection_execution(result: dict[str, Any]) -> str:
+    """How the selections swept and executed the snapshots: under each arm's execution (kept per arm), or, in runs
+    before that, each snapshot as saved, which for FetchPush's LatentFB is the mean z (its training config's), not
+    the sampled z its plateau arm executes."""
+    if all("arm" in chosen for chosen in result["selection"].values()):
+        return "Each arm's snapshots are swept, chosen and executed under that arm's execution."
+    return ("In this run each snapshot was swept, chosen and executed as saved: for LatentFB, with the mean z (the "
+            "saved config's sample_latent=false), not the sampled z of its plateau arm, so a +closed-loop row differs "
+            "from its arm in the execution too (fixed after this run: `fetchpush_options.select_snapshots`).")
+
+
 def selection_lines(result: dict[str, Any]) -> list[str]:
     """Each model's closed-loop checkpoint selection: the step it chose against the step the plateau kept."""
     if not result.get("selection"):
@@ -176,11 +196,11 @@ def selection_lines(result: dict[str, Any]) -> list[str]:
              f"Every model saved its weights every {p['snapshot_every']} steps; the twin arm (name{SELECTED}) executes "
              f"the snapshot with the best Gaussian AUC on {p['selection_episodes']} episodes per σ of seeds "
              f"{result['selection_seed']}… (apart from the episodes above, which score the pick). The plateau's model "
-             "is the one with the best held-out action error.", "",
+             f"is the one with the best held-out action error. {selection_execution(result)}", "",
              "| model | steps run | plateau's kept step | chosen step | selection AUC of the chosen snapshot | "
              "selection AUC, every snapshot |", "|---|---|---|---|---|---|"]  # fmt: skip
     for name, chosen in result["selection"].items():
-        t = result["training"][name]
+        t = result["training"][selected_model(result, name)[0]]
         every = " ".join(f"{100 * a:.0f}" for a in chosen["auc"])
         lines.append(f"| {name} | {t['steps']} | {t['kept_step']} | {chosen['chosen_step']} | "
                      f"{100 * max(chosen['auc']):.1f} | {every} |")  # fmt: skip
