@@ -182,9 +182,11 @@ def selection_execution(result: dict[str, Any]) -> str:
     the sampled z its plateau arm executes."""
     if all("arm" in chosen for chosen in result["selection"].values()):
         return "Each arm's snapshots are swept, chosen and executed under that arm's execution."
-    return ("In this run each snapshot was swept, chosen and executed as saved: for LatentFB, with the mean z (the "
-            "saved config's sample_latent=false), not the sampled z of its plateau arm, so a +closed-loop row differs "
-            "from its arm in the execution too (fixed after this run: `fetchpush_options.select_snapshots`).")
+    return (
+        "In this run each snapshot was swept, chosen and executed as saved: for LatentFB, with the mean z (the "
+        "saved config's sample_latent=false), not the sampled z of its plateau arm, so a +closed-loop row differs "
+        "from its arm in the execution too (fixed after this run: `fetchpush_options.select_snapshots`)."
+    )
 
 
 def selection_lines(result: dict[str, Any]) -> list[str]:
