@@ -153,14 +153,16 @@ def selected_model(result: dict[str, Any], key: str) -> tuple[str, str]:
 
 def plot_curves(result: dict[str, Any], path: Path) -> None:
     """Learning curves of every model: closed-loop AUC of each snapshot on the selection episodes (the chosen one
-    starred) and the held-out action error the plateau reads (the kept step crossed), coloured by arm."""
+    starred) and the held-out action error the plateau reads (the kept step crossed), coloured by arm; a model that
+    arms share (an execution-only arm) has one held-out curve, in the colour of the arm that trains it."""
     fig, (closed, held) = plt.subplots(1, 2, figsize=(11, 3.8))
     colours = {name: f"C{i}" for i, name in enumerate(result["arms"])}
     for key, chosen in result["selection"].items():
         model, arm = selected_model(result, key)
+        closed.plot(chosen["steps"], [100 * a for a in chosen["auc"]], color=colours[arm], alpha=0.7, lw=1)
+        closed.plot(chosen["chosen_step"], 100 * max(chosen["auc"]), marker="*", ms=10, color=colours[arm])
+    for model, arm in result["models"].items():
         colour, curve = colours[arm], result["training"][model]["curve"]
-        closed.plot(chosen["steps"], [100 * a for a in chosen["auc"]], color=colour, alpha=0.7, lw=1)
-        closed.plot(chosen["chosen_step"], 100 * max(chosen["auc"]), marker="*", ms=10, color=colour)
         held.plot([r["step"] for r in curve], [r["val_action_mse"] for r in curve], color=colour, alpha=0.7, lw=1)
         kept = next(r for r in curve if r["step"] == result["training"][model]["kept_step"])
         held.plot(kept["step"], kept["val_action_mse"], marker="x", ms=8, color=colour)
