@@ -220,7 +220,7 @@ def run_options(preset_name: str, output_dir: Path, work_dir: Path, command: str
     outcomes: dict[str, dict[str, dict[str, Any]]] = {kind: {} for kind in preset.scales}  # kind → arm → seed →
     episode_seeds: dict[str, list[int]] = {}
     chunks = [preset.seeds[i : i + preset.seeds_per_chunk] for i in range(0, len(preset.seeds), preset.seeds_per_chunk)]
-    selection: dict[str, dict[str, Any]] = {}  # model name → its closed-loop selection
+    selection: dict[str, dict[str, Any]] = {}  # `selection_name` (arm, seed) → its closed-loop selection
     for chunk in chunks:
         # once each: an arm that differs in execution only shares its model with the arm it varies
         models = list(dict.fromkeys(a.model.with_seed(s) for s in chunk for a in named.values()))
@@ -255,8 +255,7 @@ def run_options(preset_name: str, output_dir: Path, work_dir: Path, command: str
         "pi_settings": {k: getattr(LatentFBConfig(), k) for k in PI_KEYS}, "episode_seeds": episode_seeds,
         "noise_reference": str(reference),
         "scales": {k: list(v) for k, v in preset.scales.items()}, "outcomes": outcomes,
-        "training": {a.model.with_seed(s).name: training_summary(root / "train" / a.model.with_seed(s).name)
-                     for s in preset.seeds for a in named.values()},
+        "training": {model: training_summary(root / "train" / model) for model in model_arms},  # once per model
         "models": model_arms,
         "selection_seed": SELECTION_SEED, "selection": selection,
     }  # fmt: skip
