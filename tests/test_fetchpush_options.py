@@ -11,6 +11,7 @@ from lerobot_latentfb.benchmarks import fetchpush_options
 from lerobot_latentfb.benchmarks.core import SELECTION_SEED, TUNING_SEED
 from lerobot_latentfb.benchmarks.fetchpush_arms import settings_for
 from lerobot_latentfb.benchmarks.fetchpush_options import PRESETS
+from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.evaluation.paired import auc_of_curves
 from lerobot_latentfb.reports.options_report import EXPERT, PI, P, comparisons, targets
 from lerobot_latentfb.scripts.bench import main
@@ -166,3 +167,13 @@ def test_the_clip_preset_reuses_the_reference_and_lifts_the_clip_above_every_log
     assert settings_for(clip["LatentFB-noclip"].model)["optimizer_grad_clip_norm"] == 1e6
     assert "optimizer_grad_clip_norm" not in settings_for(clip["LatentFB"].model)  # LeRobot's 10, the default
     assert PRESETS["clip"].episode_seed == TUNING_SEED and PRESETS["clip"].seeds == PRESETS["skills8"].seeds
+
+
+def test_the_latent_size_preset_reuses_the_reference_and_doubles_s_only():
+    skills8, size = fetchpush_options.arms(PRESETS["skills8"]), fetchpush_options.arms(PRESETS["latent_size"])
+    assert size["LatentFB"].model == skills8["LatentFB"].model and set(size) == {"LatentFB", "LatentFB-S32"}
+    wider, shipped_settings = settings_for(size["LatentFB-S32"].model), settings_for(size["LatentFB"].model)
+    assert wider["latent_dim"] == 32 and LatentFBConfig().latent_dim == 16  # the paper's S, shipped
+    assert {k: v for k, v in wider.items() if k != "latent_dim"} == shipped_settings  # S is the only change
+    preset = PRESETS["latent_size"]
+    assert preset.episode_seed == TUNING_SEED and preset.seeds == PRESETS["skills8"].seeds  # it decides

@@ -114,6 +114,12 @@ CLIP_ARMS = {"LatentFB": {}, "LatentFB-noclip": {"optimizer_grad_clip_norm": 1e6
 # config's), so their gains over the plateau arm mix the selection with this execution change; this preset's four rows
 # (each with and without closed-loop selection) take the two apart.
 MEANZ_ARMS = {"LatentFB": {}, "LatentFB-meanz": {"sample_latent": False}}
+# Issue 17's "latent size S": the paper's S = 16 (its FetchPush appendix, shipped) against S = 32, set before any run.
+# One arm, not a grid: 8 more models is what one session trains beside lr_groups. Up, not down, because the failed
+# episodes read by hand keep the push skill where the expert re-approaches (the block off the push line): the switcher
+# p(δ|z) reads z alone, and at S = 16 < the 28-d state the KL-weighted encoder may compress that cue away; S = 32 is the
+# first power of two above the state's size, so z need not compress the state at all.
+LATENT_SIZE_ARMS = {"LatentFB": {}, "LatentFB-S32": {"latent_dim": 32}}
 # The reliability design every issue-17 preset below shares (ema's with an 80000-step cap, see ema_cap80k): LatentFB
 # against its arms on 4 tuning seeds and the tuning episodes, Gaussian noise on the quick σ grid, snapshots for
 # closed-loop selection. Each preset that reuses it runs with ema_cap80k's --work_dir, so its shipped models are shared.
@@ -153,6 +159,8 @@ PRESETS = {
     "clip": replace(RELIABILITY, seeds=tuple(range(10, 18)), arms=CLIP_ARMS),
     # The same design and --work_dir with MEANZ_ARMS: evaluations only, on the shipped LatentFB models.
     "meanz": replace(RELIABILITY, seeds=tuple(range(10, 18)), arms=MEANZ_ARMS),
+    # The same design and --work_dir with LATENT_SIZE_ARMS.
+    "latent_size": replace(RELIABILITY, seeds=tuple(range(10, 18)), arms=LATENT_SIZE_ARMS),
     "ema_tiny": OptionsPreset(8, TINY_PLATEAU, (10, 11), {"gauss": (0.0, 0.3)}, 2, n_skills=4, val_fraction=0.25,
                               batch_size=32, workers=1, arms={"LatentFB": {}, "LatentFB-EMA": {"ema_decay": 0.9},
                                                               "LatentFB-meanz": {"sample_latent": False}},
