@@ -2,7 +2,8 @@
 
 - `collect_demos`: scripted-expert demos of an env into a LeRobotDataset, kept once written;
 - `train`: one model (`TrainJob`) trained in memory, to a fixed budget or to its held-out plateau;
-- `robustness`: one cached robustness sweep (`evaluate_robustness`);
+- `robustness`: one cached robustness sweep (`evaluate_robustness`), reused only for the checkpoints it was made
+  from (`cached_sweep`);
 - `skill_table`: one skill model's Table III statistics on held-out demos;
 - `run_jobs`: a list of jobs in this process, a local process pool or on Ray.
 
@@ -10,6 +11,7 @@ Each job writes its output atomically (a `.tmp` name renamed when it is complete
 finished job left, so a killed benchmark resumes without redoing work and a half-written file never counts.
 """
 
+import hashlib
 import json
 import multiprocessing as mp
 import os
@@ -42,6 +44,9 @@ from lerobot_latentfb.training import Plateau, train_in_memory
 
 LAUNCHERS = ("local", "ray")
 JOB_FILE = "job.json"  # what a finished model was trained from: a rerun reuses it only for the same job
+DIGEST_SUFFIX = ".sha256"  # beside a cached sweep: `checkpoint_digest` of what it evaluated (no file: not reused)
+# A checkpoint's files that do not change what executes: lerobot-train's record of its run (paths, the hub card).
+NOT_EXECUTED = frozenset({"train_config.json", "README.md"})
 SHARED_USAGE = 0.05  # a skill is "used by a task" when it covers ≥ 5% of that task's held-out steps
 
 
@@ -218,8 +223,9 @@ def robustness(paths: list[Path], names: list[str], env: EnvConfig, scales: tupl
     episode seeds `seed` …, the noise std being σ × `reference`'s (plant noise: `plant` × the action std), cached
     in `out`; `trajectory_key`: keep each episode's raw observation of that key; `noise_kind`: gauss | bias | hold |
     delay | dropout | action_delay (`noise.NOISE_KINDS`; `scales` are its severities, `evaluate_robustness`)."""
-    if out.is_file():
-        return json.loads(out.read_text())
+    cached = cached_sweep(out, paths)
+    if cached is not None:
+        return cached
     torch.set_num_threads(1)
     result = evaluate_robustness(
         paths, env, list(scales), policy_names=names or None, n_episodes=n_episodes, seed=seed, batch_size=10,
@@ -231,7 +237,29 @@ def robustness(paths: list[Path], names: list[str], env: EnvConfig, scales: tupl
     tmp = out.with_suffix(".tmp")
     tmp.write_text(json.dumps(result))
     tmp.rename(out)
+    out.with_suffix(DIGEST_SUFFIX).write_text(checkpoint_digest(paths))  # last: a sweep without it is not reused
     return result
+
+
+def checkpoint_digest(paths: list[Path]) -> str:
+    """sha256 of what executes in each checkpoint folder of `paths`, in order: every file's name and bytes (symlinks
+    followed, so a `variant` hashes its weights), but NOT_EXECUTED; the scripted expert alone ([]) has one digest."""
+    digest = hashlib.sha256()
+    for path in paths:
+        for f in sorted(f for f in Path(path).iterdir() if f.is_file() and f.name not in NOT_EXECUTED):
+            digest.update(f.name.encode() + b"\0" + f.read_bytes())
+        digest.update(b"\1")  # a checkpoint's end: its files never merge with the next one's
+    return digest.hexdigest()
+
+
+def cached_sweep(out: Path, paths: list[Path]) -> dict[str, Any] | None:
+    """The sweep cached in `out` if it evaluated exactly these checkpoints (`checkpoint_digest`), else None. A cache
+    file is found by name, and a name outlives what it named: a retrained model, or a twin that now executes its
+    snapshots another way, would otherwise be read as the old sweep."""
+    digest = out.with_suffix(DIGEST_SUFFIX)
+    if not out.is_file() or not digest.is_file() or digest.read_text() != checkpoint_digest(paths):
+        return None
+    return json.loads(out.read_text())
 
 
 def variant(ckpt: Path, execution: tuple[tuple[str, Any], ...], out: Path) -> Path:

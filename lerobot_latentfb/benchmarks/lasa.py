@@ -40,6 +40,7 @@ import torch
 from lerobot_latentfb.benchmarks.core import EVAL_SEED, SELECTION_SEED, Benchmark, save
 from lerobot_latentfb.benchmarks.jobs import (
     TrainJob,
+    cached_sweep,
     closed_loop_selection,
     reusable,
     robustness,
@@ -172,13 +173,13 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
         "perturbed": (LasaEnvConfig(task=env.task, start="perturbed"), (0.0,), 0.0, preset.perturbed_episodes, "gauss"),
         **{f"plant_{p:g}": (env, (0.0,), p, preset.held_out_episodes, "gauss") for p in PLANT_SCALES},
     }
-    # An evaluation is cached under its model's training steps, so a model retrained differently is evaluated again.
+    # Cache names carry the training steps and chosen snapshot (readable); `cached_sweep` checks the checkpoint itself.
     logs = {name: training_log(run) for name, run in zip(names, run_dirs, strict=True)}
     cache = {name: f"{name}_{logs[name]['steps']}steps_step{selection[name]['chosen_step']}.json" for name in names}
     cache[EXPERT_NAME] = f"{EXPERT_NAME}.json"
-    reused["evaluated"] = [f"{sweep}/{name}" for sweep in sweeps for name in cache
-                           if (work / "eval" / sweep / cache[name]).is_file()]  # fmt: skip
     runs = [(ckpt, name) for ckpt, name in zip(ckpts, names, strict=True)] + [(None, EXPERT_NAME)]
+    reused["evaluated"] = [f"{sweep}/{name}" for sweep in sweeps for ckpt, name in runs
+                           if cached_sweep(work / "eval" / sweep / cache[name], [ckpt] if ckpt else [])]  # fmt: skip
     evaluations = run_jobs(
         robustness,
         [([ckpt] if ckpt else [], [name] if ckpt else [], sweep_env, scales, EVAL_SEED, n, data["train"],

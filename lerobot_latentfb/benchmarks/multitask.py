@@ -27,6 +27,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot_latentfb.benchmarks.core import HELD_OUT_SEED, TUNING_SEED, Benchmark, save
 from lerobot_latentfb.benchmarks.jobs import (
     TrainJob,
+    cached_sweep,
     collect_demos,
     held_out_action_error,
     reusable,
@@ -197,7 +198,8 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
     cache = data / "eval" / f"{preset.episode_seed}_{preset.episodes}x{'-'.join(map(str, preset.scales))}"
     # one evaluation per model: the file names the steps it was trained for, so a retrained model is new
     eval_files = [cache / f"{label}_s{seed}_{n}steps.json" for label, seed, _, n in evaluated]
-    cached = [f"{label}_s{seed}" for (label, seed, _, _), f in zip(evaluated, eval_files, strict=True) if f.is_file()]
+    cached = [f"{label}_s{seed}" for (label, seed, ckpt, _), f in zip(evaluated, eval_files, strict=True)
+              if cached_sweep(f, [ckpt])]  # fmt: skip
     evals = run_jobs(robustness, [([ckpt], [f"{label}_s{seed}"], preset.env(), preset.scales, preset.episode_seed,
                                    preset.episodes, train_root, f, False, preset.noise_keys)
                                   for (label, seed, ckpt, _), f in zip(evaluated, eval_files, strict=True)],

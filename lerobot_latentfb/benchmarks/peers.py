@@ -26,6 +26,7 @@ from lerobot_latentfb.benchmarks.core import EVAL_SEED, TUNING_SEED, Benchmark, 
 from lerobot_latentfb.benchmarks.fetchpush_arms import Settings
 from lerobot_latentfb.benchmarks.jobs import (
     TrainJob,
+    cached_sweep,
     collect_demos,
     reusable,
     robustness,
@@ -276,7 +277,8 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
         train_all([jobs[n] for n in slowest_first], preset.workers, launcher, f"training seeds {list(chunk)}")
         execution = execution or tune_execution(preset, root, jobs, clean, launcher)  # seed 0 is in the first chunk
         sweeps = {(kind, n): sweep_path(root, kind, n, execution) for kind in preset.kinds for n in names}
-        reused["evaluated"] += [n for (_, n), out in sweeps.items() if out.is_file()]
+        reused["evaluated"] += [n for (_, n), out in sweeps.items()
+                                if cached_sweep(out, [evaluated(root, jobs, n, preset, execution)])]  # fmt: skip
         sweep_jobs = [([evaluated(root, jobs, n, preset, execution)], [n], ENV, preset.kinds[kind], EVAL_SEED,
                        preset.n_episodes, clean, out, False, None, 0.0, None, kind)
                       for (kind, n), out in sweeps.items()]  # fmt: skip
