@@ -36,4 +36,4 @@ def test_a_sweep_is_reused_for_its_own_checkpoint_only(tmp_path):
     assert (sampled / "model.safetensors").is_symlink()  # the same weights, another execution
     assert cached_sweep(out, [sampled]) is None
     assert checkpoint_digest([model, retrained]) != checkpoint_digest([retrained, model])  # a sweep's order counts
-    assert checkpoint_digest([]) == checkpoint_digest([])  # the scripted expert's sweep has one digest
+    assert checkpoint_digest([]) != checkpoint_digest([model])  # the scripted expert's sweep is no model's

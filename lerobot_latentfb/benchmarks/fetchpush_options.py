@@ -201,10 +201,9 @@ def evaluate_selected(named: dict[str, Arm], chunk: tuple[int, ...], selection: 
                       launcher: str) -> dict[str, dict[int, dict[str, Any]]]:  # fmt: skip
     """Per selected arm name (an arm's name + SELECTED), {training seed: the sweep of its chosen snapshot under the
     arm's execution}, on the same episodes and noise draws as `evaluate_all`'s arms (the chosen step in the file
-    name). Its own cache folder: the sweeps before `selection_name` ran each chosen snapshot as saved (the mean z),
-    whatever the arm's execution, under the names these sweeps have."""
+    name; `jobs.cached_sweep` re-evaluates a sweep of the same name made from another checkpoint)."""
     scales = preset.scales[kind]
-    cache = eval_cache(root, preset.episode_seed, preset.n_episodes, scales, kind) / "selected"
+    cache = eval_cache(root, preset.episode_seed, preset.n_episodes, scales, kind)
     runs = []
     for name, arm in named.items():
         for s in chunk:

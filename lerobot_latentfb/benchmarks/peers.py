@@ -277,11 +277,10 @@ def run(preset_name: str, output_dir: Path, work_dir: Path, command: str, launch
         train_all([jobs[n] for n in slowest_first], preset.workers, launcher, f"training seeds {list(chunk)}")
         execution = execution or tune_execution(preset, root, jobs, clean, launcher)  # seed 0 is in the first chunk
         sweeps = {(kind, n): sweep_path(root, kind, n, execution) for kind in preset.kinds for n in names}
-        reused["evaluated"] += [n for (_, n), out in sweeps.items()
-                                if cached_sweep(out, [evaluated(root, jobs, n, preset, execution)])]  # fmt: skip
-        sweep_jobs = [([evaluated(root, jobs, n, preset, execution)], [n], ENV, preset.kinds[kind], EVAL_SEED,
-                       preset.n_episodes, clean, out, False, None, 0.0, None, kind)
-                      for (kind, n), out in sweeps.items()]  # fmt: skip
+        ckpts = {n: evaluated(root, jobs, n, preset, execution) for n in names}  # once per model, for every kind
+        reused["evaluated"] += [n for (_, n), out in sweeps.items() if cached_sweep(out, [ckpts[n]])]
+        sweep_jobs = [([ckpts[n]], [n], ENV, preset.kinds[kind], EVAL_SEED, preset.n_episodes, clean, out, False, None,
+                       0.0, None, kind) for (kind, n), out in sweeps.items()]  # fmt: skip
         run_jobs(robustness, sweep_jobs, preset.workers, launcher, f"evaluating seeds {list(chunk)}")
         done += list(chunk)
         result = assemble(preset_name, preset, root, clean, split, jobs, done, reused, command, start, execution)
