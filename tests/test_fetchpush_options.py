@@ -13,7 +13,7 @@ from lerobot_latentfb.benchmarks.fetchpush_arms import settings_for
 from lerobot_latentfb.benchmarks.fetchpush_options import PRESETS
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.evaluation.paired import auc_of_curves
-from lerobot_latentfb.reports.options_report import EXPERT, PI, P, comparisons, targets
+from lerobot_latentfb.reports.options_report import EXPERT, PI, P, comparisons, targets, write_options_report
 from lerobot_latentfb.scripts.bench import main
 
 
@@ -98,6 +98,19 @@ def test_tiny_ema_preset_decides_on_tuning_seeds_and_episodes(tmp_path, capsys):
     assert "TUNING episodes" in md
     assert "## Closed-loop checkpoint selection" in md and (out / "curves.png").is_file()
     assert "Selection success at σ = 0 and at σ = 0.3 (%)" in md
+    assert result["seeds_done"] == [10, 11] and "partial run" not in md
+    # what the run leaves after its first chunk when seeds go one a chunk: seed 10 alone, marked partial
+    for kind in result["outcomes"].values():
+        for name, per_seed in kind.items():
+            kind[name] = {s: v for s, v in per_seed.items() if s == "10" or name == EXPERT}
+    for key in ("training", "models"):
+        result[key] = {m: t for m, t in result[key].items() if m.endswith("_s10")}
+    result["selection"] = {k: v for k, v in result["selection"].items() if k.endswith("_s10")}
+    (tmp_path / "cut").mkdir()
+    cut = write_options_report({**result, "seeds_done": [10]}, tmp_path / "cut")
+    md = cut.read_text()
+    assert "A partial run: training seeds [11] of [10, 11] are not done" in md and "training seeds [10] and" in md
+    assert "keep LatentFB" not in md  # the tiny models stop at their cap: that verdict-less line wins (unit test below)
     capsys.readouterr()
 
 
@@ -120,6 +133,9 @@ def test_the_reliability_targets_read_the_seed_spread_and_adopt_only_a_clear_gai
     assert "adopt LatentFB-EMA" in targets(clear, comparisons(clear))[2]
     clear["training"]["m0"]["plateau_step"] = None  # a model at the cap: no verdict, on every line
     assert all("no verdict" in line for line in targets(clear, comparisons(clear)))
+    clear["training"]["m0"]["plateau_step"] = 1000
+    cut = {**clear, "preset_config": {"seeds": [10, 11, 12, 13, 14, 15]}, "seeds_done": [10, 11, 12, 13]}
+    assert targets(cut, comparisons(cut))[2].endswith("→ no decision (a partial run: seeds [14, 15] not done)")
 
 
 def test_the_early_preset_shares_ema_cap80ks_reference_models_and_sets_each_arms_option():

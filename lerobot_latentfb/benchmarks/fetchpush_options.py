@@ -11,10 +11,12 @@
 collect clean and DART expert demos → train every arm (the shipped LatentFB first, the reference) with the same data,
 protocol and training seeds, each to its held-out plateau → evaluate every arm and the scripted expert on the same
 episode seeds and noise draws, for each noise kind → results.json; `reports/options_report.py` writes the seed-level
-comparison (each arm − the first) and the figure. Training seeds go in chunks, each trained then evaluated, so a run
-cut short still has complete seeds to report.
+comparison (each arm − the first) and the figure. Training seeds go in chunks, each trained then evaluated, and
+results.json and the report are rewritten after each, so a run cut short leaves the report of its complete seeds
+(marked partial: it decides nothing).
 """
 
+import json
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -35,7 +37,7 @@ from lerobot_latentfb.benchmarks.jobs import closed_loop_selection, run_jobs, tr
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
 from lerobot_latentfb.provenance import provenance, started
-from lerobot_latentfb.reports.options_report import SELECTED
+from lerobot_latentfb.reports.options_report import SELECTED, write_options_report
 from lerobot_latentfb.training import Plateau
 
 PI_KEYS = ("integral_window", "integral_limit", "integral_switch")  # the PI arm's controller settings (defaults)
@@ -216,7 +218,7 @@ def evaluate_selected(named: dict[str, Arm], chunk: tuple[int, ...], selection: 
 
 def run_options(preset_name: str, output_dir: Path, work_dir: Path, command: str,
                 preset: OptionsPreset | None = None, launcher: str = "local") -> dict[str, Any]:  # fmt: skip
-    """Everything but the report; writes and returns results.json."""
+    """Trains and evaluates chunk by chunk; after each, writes results.json and the report; returns the result."""
     preset = preset or PRESETS[preset_name]
     start = started()
     root = open_cache(work_dir, preset.protocol)
@@ -228,6 +230,7 @@ def run_options(preset_name: str, output_dir: Path, work_dir: Path, command: str
     episode_seeds: dict[str, list[int]] = {}
     chunks = [preset.seeds[i : i + preset.seeds_per_chunk] for i in range(0, len(preset.seeds), preset.seeds_per_chunk)]
     selection: dict[str, dict[str, Any]] = {}  # `selection_name` (arm, seed) → its closed-loop selection
+    done: list[int] = []
     for chunk in chunks:
         # once each: an arm that differs in execution only shares its model with the arm it varies
         models = list(dict.fromkeys(a.model.with_seed(s) for s in chunk for a in named.values()))
@@ -248,22 +251,37 @@ def run_options(preset_name: str, output_dir: Path, work_dir: Path, command: str
                         k: policy[k] for k in ("success", "auc", "episode_success")
                     }
                     episode_seeds.setdefault(kind, result["episode_seeds"])
-    labels = {name: arm.label for name, arm in named.items()}
+        done += list(chunk)
+        result = {
+            "preset": preset_name, "preset_config": asdict(preset), **provenance(command, start),
+            "n_train_episodes": {k: v[1] for k, v in data.items()}, "eval_seed": preset.episode_seed,
+            "arms": labels(named, preset), "decides": preset.episode_seed == TUNING_SEED, "seeds_done": done,
+            "pi_settings": {k: getattr(LatentFBConfig(), k) for k in PI_KEYS}, "episode_seeds": episode_seeds,
+            "noise_reference": str(reference),
+            "scales": {k: list(v) for k, v in preset.scales.items()}, "outcomes": outcomes,
+            "training": {model: training_summary(root / "train" / model) for model in model_arms(named, done)},
+            "models": model_arms(named, done),
+            "selection_seed": SELECTION_SEED, "selection": selection,
+        }  # fmt: skip
+        # after every chunk, as peers does: a run cut short (or still running) leaves the report of its complete
+        # seeds, which says it is partial and decides nothing
+        result = json.loads(json.dumps(save(result, output_dir)))  # as --report_only reads it back
+        write_options_report(result, output_dir)
+    return result
+
+
+def labels(named: dict[str, Arm], preset: OptionsPreset) -> dict[str, str]:
+    """Report name → model label of every arm, and of each arm's closed-loop-selected twin."""
+    out = {name: arm.label for name, arm in named.items()}
     if preset.snapshot_every:
-        labels.update({name + SELECTED: arm.label + SELECTED for name, arm in named.items()})
-    model_arms: dict[str, str] = {}  # model name → the first arm that trains it (an execution-only arm shares it)
-    for s in preset.seeds:
+        out.update({name + SELECTED: arm.label + SELECTED for name, arm in named.items()})
+    return out
+
+
+def model_arms(named: dict[str, Arm], seeds: list[int]) -> dict[str, str]:
+    """Model name → the first arm that trains it (an execution-only arm shares its model), over `seeds`."""
+    out: dict[str, str] = {}
+    for s in seeds:
         for name, a in named.items():
-            model_arms.setdefault(a.model.with_seed(s).name, name)
-    result = {
-        "preset": preset_name, "preset_config": asdict(preset), **provenance(command, start),
-        "n_train_episodes": {k: v[1] for k, v in data.items()}, "eval_seed": preset.episode_seed, "arms": labels,
-        "decides": preset.episode_seed == TUNING_SEED,
-        "pi_settings": {k: getattr(LatentFBConfig(), k) for k in PI_KEYS}, "episode_seeds": episode_seeds,
-        "noise_reference": str(reference),
-        "scales": {k: list(v) for k, v in preset.scales.items()}, "outcomes": outcomes,
-        "training": {model: training_summary(root / "train" / model) for model in model_arms},  # once per model
-        "models": model_arms,
-        "selection_seed": SELECTION_SEED, "selection": selection,
-    }  # fmt: skip
-    return save(result, output_dir)
+            out.setdefault(a.model.with_seed(s).name, name)
+    return out

@@ -1,6 +1,7 @@
 """How every report writes a seed-level interval, its verdict and its resolution (`evaluation/paired.py` computes
 them), so that the FetchPush, study and multi-task reports say the same thing the same way."""
 
+from collections.abc import Sequence
 from typing import Any
 
 from lerobot_latentfb.evaluation.paired import NO_INTERVAL
@@ -33,14 +34,20 @@ def difference(d: dict[str, Any]) -> str:
     return interval(d["difference"], d["low"], d["high"], signed=True)
 
 
-def tuning_decision(arm: str, reference: str, auc: dict[str, Any], capped: bool) -> str:
+def tuning_decision(arm: str, reference: str, auc: dict[str, Any], capped: bool, missing: Sequence[int] = ()) -> str:
     """The seed-level tuning rule's line for one candidate arm against the shipped setting: adopt it only where its
     AUC gain exceeds what the run detects and its interval lies above 0; a tie goes to the shipped setting; no
-    verdict where a model stopped at the step cap."""
+    verdict where a model stopped at the step cap, and no decision while training seeds of the design are `missing`
+    (the rule decides on the seeds set before the run, never on a part it happened to stop at)."""
     wins = auc["detectable"] is not None and auc["difference"] > auc["detectable"] and (auc["low"] or 0.0) > 0
     pick = f"adopt {arm}" if wins else f"keep {reference} (a tie goes to the shipped setting)"
-    return (f"- {arm} − {reference}: AUC {difference(auc)}, detectable {detectable(auc)} → "
-            + (f"no verdict ({CAPPED})" if capped else pick))  # fmt: skip
+    if capped:
+        told = f"no verdict ({CAPPED})"
+    elif missing:
+        told = f"no decision (a partial run: seeds {list(missing)} not done)"
+    else:
+        told = pick
+    return f"- {arm} − {reference}: AUC {difference(auc)}, detectable {detectable(auc)} → {told}"
 
 
 def target_verdict(met: bool, capped_models: list[str]) -> str:

@@ -45,6 +45,14 @@ def arrays(result: dict[str, Any], kind: str) -> dict[str, np.ndarray]:
             for arm, seeds in result["outcomes"][kind].items()}  # fmt: skip
 
 
+def missing_seeds(result: dict[str, Any]) -> list[int]:
+    """The preset's training seeds not yet trained and evaluated (a run cut short or still running; a results.json
+    from before `seeds_done` is a finished run)."""
+    if "seeds_done" not in result:
+        return []
+    return [s for s in result["preset_config"]["seeds"] if s not in result["seeds_done"]]
+
+
 def capped(result: dict[str, Any]) -> list[str]:
     """The models that stopped at the step cap (not at their plateau)."""
     return sorted(name for name, t in result["training"].items() if t["plateau_step"] is None)
@@ -84,7 +92,7 @@ def reliability_targets(result: dict[str, Any], comps: dict[str, dict[str, Any]]
     (with the SD's chi-square 95% interval: 4 seeds pin an SD only to within a factor of ~3), and whether an option
     replaces the shipped setting: its AUC gain over the reference exceeds what the run detects, CI above 0; a tie
     goes to the shipped setting. No verdict where a model hit the cap."""
-    c, cap = comps["gauss"], capped(result)
+    c, cap, missing = comps["gauss"], capped(result), missing_seeds(result)
     lines = []
     for arm, row in c["arms"].items():
         if row["fixed"]:
@@ -98,16 +106,18 @@ def reliability_targets(result: dict[str, Any], comps: dict[str, dict[str, Any]]
     for arm, d in c["comparisons"].items():
         if c["arms"][arm]["fixed"]:
             continue
-        lines.append(tuning_decision(arm, c["reference"], d["auc"], bool(cap)))
+        lines.append(tuning_decision(arm, c["reference"], d["auc"], bool(cap), missing))
     return lines
 
 
 def targets(result: dict[str, Any], comps: dict[str, dict[str, Any]]) -> list[str]:
     """Issue 18's FetchPush targets (a run with a PI arm) or issue 17's (any other), checked at the training-seed
-    level; no verdict where a model hit the cap."""
+    level; no verdict where a model hit the cap or seeds of the design are not done."""
     if PI not in result["arms"]:
         return reliability_targets(result, comps)
-    told = "no verdict (" + CAPPED + ")" if capped(result) else None
+    missing = missing_seeds(result)
+    told = ("no verdict (" + CAPPED + ")" if capped(result)
+            else f"no verdict (a partial run: seeds {missing} not done)" if missing else None)  # fmt: skip
     lines = []
     level, need = BIAS_TARGET
     if "bias" in comps and level in comps["bias"]["scales"]:
@@ -250,7 +260,7 @@ def write_options_report(result: dict[str, Any], output_dir: Path) -> Path:
             if is_pi
             else "; ".join(f"{name} differs in {extra}" for name, extra in options.items())
         )
-        + f"; the same data, training seeds {list(p['seeds'])} and protocol",
+        + f"; the same data, training seeds {result.get('seeds_done', list(p['seeds']))} and protocol",
         f"- training: `training.train_in_memory`, batch {p['batch_size']}, to the held-out plateau (`training.Plateau`"
         f" {p['plateau']}): {len(steps) - len(cap)} of {len(steps)} models reached it (steps {min(steps)}–"
         f"{max(steps)}, mean {np.mean(steps):.0f})",
@@ -260,6 +270,10 @@ def write_options_report(result: dict[str, Any], output_dir: Path) -> Path:
         "is the reference, not a ceiling",
         "",
     ]
+    if missing := missing_seeds(result):
+        lines += [f"> **A partial run: training seeds {missing} of {list(p['seeds'])} are not done** (cut short or "
+                  "still running): a screen, no option is decided; rerun the same command with the same --work_dir "
+                  "to finish it (what is done is cached).", ""]  # fmt: skip
     if cap:
         lines += [f"> **{len(cap)} models stopped at the step cap** ({', '.join(cap)}): a comparison with them "
                   "gets no verdict.", ""]  # fmt: skip
