@@ -218,7 +218,8 @@ def evaluate_selected(named: dict[str, Arm], chunk: tuple[int, ...], selection: 
 
 def run_options(preset_name: str, output_dir: Path, work_dir: Path, command: str,
                 preset: OptionsPreset | None = None, launcher: str = "local") -> dict[str, Any]:  # fmt: skip
-    """Trains and evaluates chunk by chunk; after each, writes results.json and the report; returns the result."""
+    """Trains and evaluates chunk by chunk; after each, writes results.json (and, while seeds remain, the partial
+    report); returns the result."""
     preset = preset or PRESETS[preset_name]
     start = started()
     root = open_cache(work_dir, preset.protocol)
@@ -252,6 +253,7 @@ def run_options(preset_name: str, output_dir: Path, work_dir: Path, command: str
                     }
                     episode_seeds.setdefault(kind, result["episode_seeds"])
         done += list(chunk)
+        trained = model_arms(named, done)
         result = {
             "preset": preset_name, "preset_config": asdict(preset), **provenance(command, start),
             "n_train_episodes": {k: v[1] for k, v in data.items()}, "eval_seed": preset.episode_seed,
@@ -259,14 +261,15 @@ def run_options(preset_name: str, output_dir: Path, work_dir: Path, command: str
             "pi_settings": {k: getattr(LatentFBConfig(), k) for k in PI_KEYS}, "episode_seeds": episode_seeds,
             "noise_reference": str(reference),
             "scales": {k: list(v) for k, v in preset.scales.items()}, "outcomes": outcomes,
-            "training": {model: training_summary(root / "train" / model) for model in model_arms(named, done)},
-            "models": model_arms(named, done),
+            "training": {model: training_summary(root / "train" / model) for model in trained},
+            "models": trained,
             "selection_seed": SELECTION_SEED, "selection": selection,
         }  # fmt: skip
         # after every chunk, as peers does: a run cut short (or still running) leaves the report of its complete
-        # seeds, which says it is partial and decides nothing
+        # seeds, which says it is partial and decides nothing; the last one is the command's to write (write_report)
         result = json.loads(json.dumps(save(result, output_dir)))  # as --report_only reads it back
-        write_options_report(result, output_dir)
+        if done != list(preset.seeds):
+            write_options_report(result, output_dir)
     return result
 
 
