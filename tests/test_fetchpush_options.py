@@ -13,7 +13,15 @@ from lerobot_latentfb.benchmarks.fetchpush_arms import settings_for
 from lerobot_latentfb.benchmarks.fetchpush_options import PRESETS
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.evaluation.paired import auc_of_curves
-from lerobot_latentfb.reports.options_report import EXPERT, PI, P, comparisons, targets, write_options_report
+from lerobot_latentfb.reports.options_report import (
+    EXPERT,
+    PI,
+    P,
+    comparisons,
+    targets,
+    two_seed_lines,
+    write_options_report,
+)
 from lerobot_latentfb.scripts.bench import main
 
 
@@ -193,3 +201,34 @@ def test_the_latent_size_preset_reuses_the_reference_and_doubles_s_only():
     assert {k: v for k, v in wider.items() if k != "latent_dim"} == shipped_settings  # S is the only change
     preset = PRESETS["latent_size"]
     assert preset.episode_seed == TUNING_SEED and preset.seeds == PRESETS["skills8"].seeds  # it decides
+
+
+def test_the_lr_groups_confirmation_trains_new_seeds_of_the_same_two_arms():
+    groups, confirm = fetchpush_options.arms(PRESETS["lr_groups"]), fetchpush_options.arms(PRESETS["lr_groups_confirm"])
+    assert set(confirm) == {"LatentFB", "LatentFB-slowfeedback"}
+    assert all(confirm[name].model == groups[name].model for name in confirm)  # the same jobs, other seeds
+    preset = PRESETS["lr_groups_confirm"]
+    assert preset.seeds == tuple(range(18, 26)) and not set(preset.seeds) & set(PRESETS["lr_groups"].seeds)
+    assert preset.episode_seed == TUNING_SEED and preset.snapshot_every == PRESETS["lr_groups"].snapshot_every
+
+
+def test_two_seeds_keep_the_seed_whose_pick_scored_higher_in_selection_and_a_tie_the_lower_seed():
+    rng = np.random.default_rng(2)
+    # the +closed-loop picks of seeds 0 … 3 fail or solve every episode; their selection AUCs mislead on pair (0, 1)
+    picks = arm(rng, [0.0, 1.0, 1.0, 0.0])
+    outcomes = {"gauss": {"LatentFB": arm(rng, [0.5] * 4), "LatentFB+closed-loop": picks, EXPERT: arm(rng, [0.9])}}
+    selection = {f"m_s{s}": {"arm": "LatentFB", "model": f"m_s{s}", "auc": [0.1, best]}
+                 for s, best in enumerate([0.7, 0.3, 0.5, 0.5])}  # fmt: skip
+    result = {"outcomes": outcomes, "scales": {"gauss": [0.0, 0.1, 0.2]}, "selection": selection,
+              "models": dict.fromkeys(selection, "LatentFB"),
+              "arms": dict.fromkeys(outcomes["gauss"], "a")}  # fmt: skip
+    lines = two_seed_lines(result, comparisons(result))
+    # disjoint pairs (0, 1) → seed 0 (0.7 > 0.3): AUC 0; (2, 3) → a tie → seed 2: AUC 100. All 6 pairs keep seeds
+    # 0, 0, 0, 2, 3, 2: mean 33.3, SD 51.6
+    assert lines[-2] == ("- LatentFB+closed-loop, best of two seeds: disjoint pairs 0.0, 100.0 (SD 70.7 over 2); all 6 "
+                         "pairs mean 33.3, SD 51.6, lowest 0.0; one seed mean 50.0, SD 57.7, lowest 0.0")  # fmt: skip
+    plain = {
+        **result,
+        "outcomes": {"gauss": {n: v for n, v in outcomes["gauss"].items() if n != "LatentFB+closed-loop"}},
+    }
+    assert two_seed_lines(plain, comparisons(plain)) == []  # no +closed-loop arm: no section

@@ -312,3 +312,32 @@ def test_success_counts_up_to_the_first_done_only():
     done = torch.tensor([[0, 1, 1, 1], [0, 0, 0, 1], [0, 0, 1, 1]]).bool()
     success = torch.tensor([[0, 1, 0, 0], [0, 0, 0, 0], [0, 0, 0, 1]]).bool()  # row 2: only after its done
     assert episode_successes(success, done) == [True, False, False]
+
+
+@pytest.mark.slow
+def test_select_keeps_the_best_checkpoint_of_every_run(checkpoints, tmp_path, command):
+    """latentfb-select on the two lerobot-train output dirs: every checkpoint runs the same episodes, the best AUC's
+    checkpoint is copied to best_model (loadable), and the report tells the user to evaluate it on other seeds."""
+    runs = [checkpoints[head].parents[2] for head in HEADS]  # <output_dir>/checkpoints/last/pretrained_model
+    out = tmp_path / "select"
+    done = command("latentfb-select", f"--policy_paths=[{runs[0]},{runs[1]}]", "--env.type=fetch_push",
+                   "--noise_scales=[0,0.2]", "--n_episodes=3", "--batch_size=3", f"--output_dir={out}")  # fmt: skip
+    assert not done.failed, done.stderr[-3000:]
+    result = json.loads((out / "selection.json").read_text())
+    selection = result["selection"]
+    assert result["episode_seeds"] == [100_000, 100_001, 100_002]  # tuning episodes apart from lerobot-eval's 1000
+    assert [c["name"] for c in selection["candidates"]] == [f"{head}_step2" for head in HEADS]
+    assert [c["path"] for c in selection["candidates"]] == [str(r / "checkpoints" / "000002" / "pretrained_model")
+                                                             for r in runs]  # fmt: skip
+    scores = [result["policies"][c["name"]]["auc"] for c in selection["candidates"]]
+    assert [c["score"] for c in selection["candidates"]] == scores and selection["criterion"] == "auc"
+    pick = selection["candidates"][int(np.argmax(scores))]
+    assert selection["chosen"] == pick["name"] and selection["best_model"] == str(out / "best_model")
+    weights = "model.safetensors"
+    assert (out / "best_model" / weights).read_bytes() == (Path(pick["path"]) / weights).read_bytes()
+    assert PreTrainedConfig.from_pretrained(out / "best_model").type == "latentfb"
+    table = (out / "selection.md").read_text()
+    assert f"| {pick['run']} | 2 | **{100 * pick['score']:.1f}** (chosen) |" in table
+    assert f"lerobot-eval --policy.path={out / 'best_model'} --env.type=fetch_push --seed=100003" in table
+    assert "| policy | σ=0 | σ=0.2 | AUC |" in table  # the sweep it was chosen on
+    assert (out / "selection.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

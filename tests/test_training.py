@@ -146,5 +146,5 @@ def test_snapshots_are_loadable_checkpoints_and_change_no_training(switching_dat
     last = load_file(snapshots / "step_6" / "model.safetensors")
     assert all(torch.equal(last[k], runs["plain"][k]) for k in last)  # a fixed budget keeps the last step
     assert LatentFBPolicy.from_pretrained(snapshots / "step_3").config.n_skills == 3
-    with pytest.raises(LatentFBError, match=r"snapshots.*none.*snapshot_every > 0"):
+    with pytest.raises(LatentFBError, match=r"run_dir.*no checkpoint there.*snapshot_every > 0"):
         closed_loop_selection(tmp_path / "plain", None, (0.0, 0.1), 0, 1, tmp_path, tmp_path / "x.json")

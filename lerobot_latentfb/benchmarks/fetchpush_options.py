@@ -163,6 +163,12 @@ PRESETS = {
     "meanz": replace(RELIABILITY, seeds=tuple(range(10, 18)), arms=MEANZ_ARMS),
     # The same design and --work_dir with LATENT_SIZE_ARMS.
     "latent_size": replace(RELIABILITY, seeds=tuple(range(10, 18)), arms=LATENT_SIZE_ARMS),
+    # A confirmation on 8 NEW training seeds (18 … 25; the same design, tuning episodes and --work_dir). lr_groups'
+    # report, re-rendered with its two-seed section, had slow feedback + closed-loop selection + the better of two
+    # seeds at SD 1.7 over its 4 disjoint pairs (the shipped arm's recipe: 6.7). That lead was found after looking
+    # at seeds 10 … 17, as the 6-seed screen's was before seed 16 took it away, so only new seeds can test it.
+    "lr_groups_confirm": replace(RELIABILITY, seeds=tuple(range(18, 26)),
+                                 arms={name: LR_GROUP_ARMS[name] for name in ("LatentFB", "LatentFB-slowfeedback")}),
     "ema_tiny": OptionsPreset(8, TINY_PLATEAU, (10, 11), {"gauss": (0.0, 0.3)}, 2, n_skills=4, val_fraction=0.25,
                               batch_size=32, workers=1, arms={"LatentFB": {}, "LatentFB-EMA": {"ema_decay": 0.9},
                                                               "LatentFB-meanz": {"sample_latent": False}},

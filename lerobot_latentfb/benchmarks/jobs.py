@@ -39,6 +39,7 @@ from lerobot_latentfb.evaluation.action_error import action_error_sources
 from lerobot_latentfb.evaluation.latents import encode_episodes
 from lerobot_latentfb.evaluation.loading import load_policy
 from lerobot_latentfb.evaluation.robustness import evaluate_robustness
+from lerobot_latentfb.evaluation.selection import best, run_checkpoints
 from lerobot_latentfb.reports.skill_report import skill_summary
 from lerobot_latentfb.training import Plateau, train_in_memory
 
@@ -287,24 +288,16 @@ def closed_loop_selection(run_dir: Path, env: EnvConfig, scales: tuple[float, ..
     is visible there), the chosen step and its checkpoint folder. `execution`: the overrides every snapshot is swept
     and chosen under (an arm's execution: `variant`s of the snapshots, in the run folder, so they never outlive it),
     so the chosen checkpoint executes as the arm does; () sweeps each snapshot as saved."""
-    snapshots = sorted((run_dir / "snapshots").glob("step_*"), key=lambda p: int(p.name.removeprefix("step_")))
-    if not snapshots:
-        raise LatentFBError(str(run_dir / "snapshots"), "the run's snapshots (step_<n> folders)", "none",
-                            "train the job with snapshot_every > 0")  # fmt: skip
+    steps, snapshots = zip(*run_checkpoints(run_dir, "run_dir"), strict=True)
+    names = [f"step_{step}" for step in steps]
     if execution:
         variants = run_dir / "variants" / "_".join(f"{k}={v}" for k, v in execution)
-        snapshots = [variant(p, execution, variants / p.name) for p in snapshots]
-    result = robustness(snapshots, [p.name for p in snapshots], env, scales, seed, n_episodes, reference, out)
-    policies = [result["policies"][p.name] for p in snapshots]
-    if len(scales) > 1:
-        key, criterion, scores = "auc", "auc", [policy["auc"] for policy in policies]
-    else:
-        key, criterion, scores = "success", f"success at σ={scales[0]:g}", [policy["success"][0] for policy in policies]
-    best = int(np.argmax(scores))
-    steps = [int(p.name.removeprefix("step_")) for p in snapshots]
-    return {"steps": steps, key: scores, "criterion": criterion, "chosen_step": steps[best],
-            "checkpoint": str(snapshots[best]), "scales": list(scales),
-            "success_per_scale": [policy["success"] for policy in policies]}  # fmt: skip
+        snapshots = [variant(p, execution, variants / n) for p, n in zip(snapshots, names, strict=True)]
+    result = robustness(list(snapshots), names, env, scales, seed, n_episodes, reference, out)
+    chosen = best(result, names)
+    return {"steps": list(steps), chosen["key"]: chosen["scores"], "criterion": chosen["criterion"],
+            "chosen_step": steps[chosen["index"]], "checkpoint": str(snapshots[chosen["index"]]),
+            "scales": list(scales), "success_per_scale": [result["policies"][n]["success"] for n in names]}  # fmt: skip
 
 
 def held_out_action_error(ckpt: Path, repo_id: str, val_root: Path, episodes: list[int] | None = None,

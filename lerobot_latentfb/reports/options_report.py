@@ -203,8 +203,6 @@ def selection_execution(result: dict[str, Any]) -> str:
 
 def selection_lines(result: dict[str, Any]) -> list[str]:
     """Each model's closed-loop checkpoint selection: the step it chose against the step the plateau kept."""
-    if not result.get("selection"):
-        return []
     p = result["preset_config"]
     lines = ["## Closed-loop checkpoint selection", "",
              f"Every model saved its weights every {p['snapshot_every']} steps; the twin arm (name{SELECTED}) executes "
@@ -233,6 +231,51 @@ def noise_lines(selection: dict[str, dict[str, Any]]) -> list[str]:
         rows = chosen["success_per_scale"]
         lines.append(f"| {name} | {' '.join(f'{100 * r[0]:.0f}' for r in rows)} | "
                      f"{' '.join(f'{100 * r[-1]:.0f}' for r in rows)} |")  # fmt: skip
+    return [*lines, ""]
+
+
+def seed_of(key: str) -> int:
+    """The training seed of a selection key (`fetchpush_options.selection_name`: `<model or arm>_s<seed>`)."""
+    return int(key.rsplit("_s", 1)[1])
+
+
+def kept(pair: tuple[int, int], picked: dict[int, float], auc: dict[int, float]) -> float:
+    """The AUC of the seed of `pair` whose closed-loop pick scored higher in selection (`picked`); a tie: the lower
+    seed, as `evaluation.selection.best` keeps the first."""
+    return auc[max(pair, key=lambda seed: (picked[seed], -seed))]
+
+
+def two_seed_lines(result: dict[str, Any], comps: dict[str, dict[str, Any]]) -> list[str]:
+    """The recipe the README gives a LatentFB user, measured: train two seeds with snapshots and keep the snapshot
+    with the best selection AUC of both (a tie: the lower seed), scored on this run's episodes. Per +closed-loop
+    arm: its disjoint pairs of consecutive seeds (independent replicates of the recipe) and every pair (more of
+    them, not independent), beside one seed's closed-loop pick."""
+    c = comps["gauss"]
+    arms = [arm for arm in c["arms"] if arm.endswith(SELECTED)]
+    if not arms:
+        return []
+    lines = ["## Two seeds, the better one kept in closed loop", "",
+             "Each pair of training seeds keeps the seed whose chosen snapshot scored the higher selection AUC (the "
+             "selection episodes above); the cells are that model's AUC on this run's episodes, as in the "
+             "+closed-loop rows. A screen of the recipe, not a replicated comparison: only the disjoint pairs are "
+             "independent replicates.",
+             ""]  # fmt: skip
+    for arm in arms:
+        base = arm.removesuffix(SELECTED)
+        picked = {seed_of(key): max(chosen["auc"]) for key, chosen in result["selection"].items()
+                  if selected_model(result, key)[1] == base}  # fmt: skip
+        seeds = sorted(int(s) for s in result["outcomes"]["gauss"][arm])
+        auc = dict(zip(seeds, per_seed_auc(c, arm, result, "gauss"), strict=True))
+
+        disjoint = [kept(pair, picked, auc) for pair in zip(seeds[::2], seeds[1::2], strict=False)]
+        every = [kept((a, b), picked, auc) for i, a in enumerate(seeds) for b in seeds[i + 1 :]]
+        one = list(auc.values())
+        sd = f"{100 * np.std(disjoint, ddof=1):.1f}" if len(disjoint) > 1 else "—"
+        lines.append(f"- {arm}, best of two seeds: disjoint pairs {', '.join(f'{100 * a:.1f}' for a in disjoint)} "
+                     f"(SD {sd} over {len(disjoint)}); all {len(every)} pairs mean {100 * np.mean(every):.1f}, SD "
+                     f"{100 * np.std(every, ddof=1):.1f}, lowest {100 * min(every):.1f}; one seed mean "
+                     f"{100 * np.mean(one):.1f}, SD {100 * np.std(one, ddof=1):.1f}, "
+                     f"lowest {100 * min(one):.1f}")  # fmt: skip
     return [*lines, ""]
 
 
@@ -284,7 +327,9 @@ def write_options_report(result: dict[str, Any], output_dir: Path) -> Path:
             rows = c["comparisons"][PI]["success"]
             lines += ["PI − P success per σ: " + ", ".join(f"σ={r['scale']:g}: {difference(r)} ({r['verdict']})"
                                                           for r in rows), ""]  # fmt: skip
-    lines += [*selection_lines(result), NOTE, "", "![success vs σ per noise kind](results.png)"]
+    if result.get("selection"):
+        lines += [*selection_lines(result), *two_seed_lines(result, comps)]
+    lines += [NOTE, "", "![success vs σ per noise kind](results.png)"]
     plot(result, comps, output_dir / "results.png")
     if result.get("selection"):
         plot_curves(result, output_dir / "curves.png")
