@@ -232,3 +232,10 @@ def test_two_seeds_keep_the_seed_whose_pick_scored_higher_in_selection_and_a_tie
         "outcomes": {"gauss": {n: v for n, v in outcomes["gauss"].items() if n != "LatentFB+closed-loop"}},
     }
     assert two_seed_lines(plain, comparisons(plain)) == []  # no +closed-loop arm: no section
+    two = {**result, "outcomes": {"gauss": {n: {s: v[s] for s in ("0", "1")} if n != EXPERT else v
+                                            for n, v in outcomes["gauss"].items()}}}  # fmt: skip
+    line = two_seed_lines(two, comparisons(two))[-2]
+    assert line.startswith("- LatentFB+closed-loop, best of two seeds: disjoint pairs 0.0 (SD — over 1); all 1 pairs "
+                           "mean 0.0, SD —")  # fmt: skip
+    one = {**result, "outcomes": {"gauss": {n: {"0": v["0"]} for n, v in outcomes["gauss"].items()}}}
+    assert two_seed_lines(one, comparisons(one))[-2] == "- LatentFB+closed-loop: 1 training seed done, no pair yet"

@@ -245,6 +245,11 @@ def kept(pair: tuple[int, int], picked: dict[int, float], auc: dict[int, float])
     return auc[max(pair, key=lambda seed: (picked[seed], -seed))]
 
 
+def spread(values: list[float]) -> str:
+    """The sample SD (ddof = 1) in points, or — for fewer than 2 values."""
+    return f"{100 * np.std(values, ddof=1):.1f}" if len(values) > 1 else "—"
+
+
 def two_seed_lines(result: dict[str, Any], comps: dict[str, dict[str, Any]]) -> list[str]:
     """The recipe the README gives a LatentFB user, measured: train two seeds with snapshots and keep the snapshot
     with the best selection AUC of both (a tie: the lower seed), scored on this run's episodes. Per +closed-loop
@@ -266,16 +271,16 @@ def two_seed_lines(result: dict[str, Any], comps: dict[str, dict[str, Any]]) -> 
                   if selected_model(result, key)[1] == base}  # fmt: skip
         seeds = sorted(int(s) for s in result["outcomes"]["gauss"][arm])
         auc = dict(zip(seeds, per_seed_auc(c, arm, result, "gauss"), strict=True))
-
+        if len(seeds) < 2:  # a partial run's first chunk of one seed: no pair yet
+            lines.append(f"- {arm}: {len(seeds)} training seed done, no pair yet")
+            continue
         disjoint = [kept(pair, picked, auc) for pair in zip(seeds[::2], seeds[1::2], strict=False)]
         every = [kept((a, b), picked, auc) for i, a in enumerate(seeds) for b in seeds[i + 1 :]]
         one = list(auc.values())
-        sd = f"{100 * np.std(disjoint, ddof=1):.1f}" if len(disjoint) > 1 else "—"
         lines.append(f"- {arm}, best of two seeds: disjoint pairs {', '.join(f'{100 * a:.1f}' for a in disjoint)} "
-                     f"(SD {sd} over {len(disjoint)}); all {len(every)} pairs mean {100 * np.mean(every):.1f}, SD "
-                     f"{100 * np.std(every, ddof=1):.1f}, lowest {100 * min(every):.1f}; one seed mean "
-                     f"{100 * np.mean(one):.1f}, SD {100 * np.std(one, ddof=1):.1f}, "
-                     f"lowest {100 * min(one):.1f}")  # fmt: skip
+                     f"(SD {spread(disjoint)} over {len(disjoint)}); all {len(every)} pairs mean "
+                     f"{100 * np.mean(every):.1f}, SD {spread(every)}, lowest {100 * min(every):.1f}; one seed mean "
+                     f"{100 * np.mean(one):.1f}, SD {spread(one)}, lowest {100 * min(one):.1f}")  # fmt: skip
     return [*lines, ""]
 
 
