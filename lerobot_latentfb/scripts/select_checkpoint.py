@@ -11,7 +11,7 @@ one with the highest AUC (one severity: the highest success) is copied to `<outp
 pretrained_model folder for `lerobot-eval --policy.path=...` or `latentfb-push`. Writes selection.json,
 selection.md and selection.png. Why: on FetchPush a LatentFB seed can learn the task and lose it later while its
 held-out action error stays good, and the closed-loop choice had the smallest training-seed spread of every option
-measured (README, "Making LatentFB's training reliable"). Choose on tuning episodes and report on others: the
+measured (README, "What the reliability tuning run found"). Choose on tuning episodes and report on others: the
 default --seed keeps them apart from lerobot-eval's default (1000).
 """
 
