@@ -143,7 +143,9 @@ def test_the_reliability_targets_read_the_seed_spread_and_adopt_only_a_clear_gai
     assert all("no verdict" in line for line in targets(clear, comparisons(clear)))
     clear["training"]["m0"]["plateau_step"] = 1000
     cut = {**clear, "preset_config": {"seeds": [10, 11, 12, 13, 14, 15]}, "seeds_done": [10, 11, 12, 13]}
-    assert targets(cut, comparisons(cut))[2].endswith("→ no decision (a partial run: seeds [14, 15] not done)")
+    cut_lines = targets(cut, comparisons(cut))
+    assert cut_lines[2].endswith("→ no decision (a partial run: seeds [14, 15] not done)")
+    assert cut_lines[1].endswith("→ no verdict (a partial run: seeds [14, 15] not done)")  # not "met" on 4 of 6
 
 
 def test_the_early_preset_shares_ema_cap80ks_reference_models_and_sets_each_arms_option():

@@ -50,10 +50,13 @@ def tuning_decision(arm: str, reference: str, auc: dict[str, Any], capped: bool,
     return f"- {arm} − {reference}: AUC {difference(auc)}, detectable {detectable(auc)} → {told}"
 
 
-def target_verdict(met: bool, capped_models: list[str]) -> str:
-    """A target's met / NOT met, or no verdict where a model the target reads stopped at its step cap."""
+def target_verdict(met: bool, capped_models: list[str], missing: Sequence[int] = ()) -> str:
+    """A target's met / NOT met, or no verdict where a model the target reads stopped at its step cap or training
+    seeds of the design are `missing` (a spread of the seeds a partial run happened to finish is no verdict)."""
     if capped_models:
         return f"{CAPPED} ({len(capped_models)} models, e.g. {capped_models[0]}): no verdict"
+    if missing:
+        return f"no verdict (a partial run: seeds {list(missing)} not done)"
     return "met" if met else "NOT met"
 
 

@@ -100,7 +100,7 @@ def reliability_targets(result: dict[str, Any], comps: dict[str, dict[str, Any]]
         aucs = per_seed_auc(c, arm, result, "gauss")
         sd, low, high = row["auc"]["seed_sd"], *sd_interval(aucs)
         shown = "—" if sd is None else f"{100 * sd:.1f} [{100 * low:.1f}, {100 * high:.1f}]"
-        met = target_verdict(sd is not None and sd <= SEED_SD_TARGET, cap)
+        met = target_verdict(sd is not None and sd <= SEED_SD_TARGET, cap, missing)
         lines.append(f"- {arm}: per-seed AUC {', '.join(f'{100 * a:.1f}' for a in aucs)}; seed SD {shown} ≤ "
                      f"{100 * SEED_SD_TARGET:.0f} → {met}")  # fmt: skip
     for arm, d in c["comparisons"].items():
