@@ -13,10 +13,10 @@ from typing import Any
 import numpy as np
 
 from lerobot_latentfb.errors import LatentFBError
+from lerobot_latentfb.evaluation.loading import CONFIG_FILE  # what makes a folder a loadable pretrained_model
 
 LEROBOT_CHECKPOINTS = "checkpoints"  # lerobot-train: <output_dir>/checkpoints/<step, zero-padded>/pretrained_model
 SNAPSHOTS = "snapshots"  # training.train_in_memory(snapshot_every > 0): <output_dir>/snapshots/step_<n>
-CONFIG_FILE = "config.json"  # what makes a folder a loadable pretrained_model
 
 
 def run_checkpoints(run_dir: Path, flag: str = "policy_paths") -> list[tuple[int, Path]]:
