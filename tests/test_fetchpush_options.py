@@ -79,15 +79,23 @@ def test_tiny_ema_preset_decides_on_tuning_seeds_and_episodes(tmp_path, capsys):
     result = json.loads((out / "results.json").read_text())
     assert result["eval_seed"] == TUNING_SEED
     shipped = ["LatentFB", "LatentFB-EMA", "LatentFB-meanz"]
-    assert list(result["arms"]) == [*shipped, *(f"{name}+closed-loop" for name in shipped)]
+    twins = [f"{name}{suffix}" for suffix in ("+closed-loop", "+closed-loop@2") for name in shipped]
+    assert list(result["arms"]) == [*shipped, *twins]
     for name in result["arms"]:
         assert sorted(result["outcomes"]["gauss"][name]) == ["10", "11"]  # the tuning training seeds
     # LatentFB-meanz differs in execution only: it shares LatentFB's models, trained once
     assert len(result["training"]) == 4 and set(result["models"].values()) == {"LatentFB", "LatentFB-EMA"}
     # each arm's snapshots (every 5 of its model's 10 steps) were swept on the selection episodes under that arm's
     # execution, and the best one is executed so: the shipped LatentFB samples z, LatentFB-meanz takes the mean
-    assert result["selection_seed"] == SELECTION_SEED and len(result["selection"]) == 6
-    for chosen in result["selection"].values():
+    assert result["selection_seed"] == SELECTION_SEED and len(result["selection"]) == 12  # 3 arms, 2 seeds, 2 twins
+    assert {c["twin"] for c in result["selection"].values()} == set(twins)
+    budgets = {c["twin"]: c["selection_episodes"] for c in result["selection"].values()}
+    assert budgets == {twin: 2 if twin.endswith("@2") else 1 for twin in twins}
+    for key, chosen in result["selection"].items():
+        # each budget swept its own episodes: the @2 twin's selection file is in the 2-episode cache folder
+        n = chosen["selection_episodes"]
+        sweep = tmp_path / "work" / "n8_dart0.3" / "eval" / f"{SELECTION_SEED}_{n}x0.0-0.3" / "snapshots"
+        assert (sweep / f"{key.replace('+closed-loop@2', '')}.json").is_file()
         assert chosen["steps"] == [5, 10] and chosen["chosen_step"] in (5, 10) and len(chosen["auc"]) == 2
         run = tmp_path / "work" / "n8_dart0.3" / "train" / chosen["model"]
         snapshot = run / "snapshots" / f"step_{chosen['chosen_step']}"
@@ -106,6 +114,9 @@ def test_tiny_ema_preset_decides_on_tuning_seeds_and_episodes(tmp_path, capsys):
     assert "TUNING episodes" in md
     assert "## Closed-loop checkpoint selection" in md and (out / "curves.png").is_file()
     assert "Selection success at σ = 0 and at σ = 0.3 (%)" in md
+    assert "the twin name+closed-loop@2 chooses the same way on the first 2 episodes per σ" in md
+    # each budget twin is compared with its arm's 1-episode twin, on the same models and episodes
+    assert "- LatentFB+closed-loop@2 − LatentFB+closed-loop: AUC" in md
     assert result["seeds_done"] == [10, 11] and "partial run" not in md
     # what the run leaves after its first chunk when seeds go one a chunk: seed 10 alone, marked partial
     for kind in result["outcomes"].values():
@@ -212,6 +223,37 @@ def test_the_lr_groups_confirmation_trains_new_seeds_of_the_same_two_arms():
     preset = PRESETS["lr_groups_confirm"]
     assert preset.seeds == tuple(range(18, 26)) and not set(preset.seeds) & set(PRESETS["lr_groups"].seeds)
     assert preset.episode_seed == TUNING_SEED and preset.snapshot_every == PRESETS["lr_groups"].snapshot_every
+
+
+def test_a_selection_budget_twin_is_compared_with_its_arms_shipped_budget_on_the_same_models():
+    rng = np.random.default_rng(3)
+    rates = [0.5, 0.9, 0.6, 0.85, 0.55, 0.9, 0.5, 0.95]  # the 10-episode picks: spread out
+    outcomes = {"gauss": {"LatentFB": arm(rng, [0.5] * 8), "LatentFB+closed-loop": arm(rng, rates),
+                          "LatentFB+closed-loop@30": arm(rng, [r + 0.08 for r in rates]),
+                          EXPERT: arm(rng, [0.9])}}  # fmt: skip
+    result = {"outcomes": outcomes, "scales": {"gauss": [0.0, 0.1, 0.2]},
+              "training": {f"m{i}": {"plateau_step": 1000} for i in range(8)},
+              "arms": dict.fromkeys(outcomes["gauss"], "a")}  # fmt: skip
+    del result["arms"][EXPERT]
+    lines = targets(result, comparisons(result))
+    # the last line: the budget twin against the shipped budget's twin (every seed 8 points up, so the seed spread
+    # cancels in the pairs), not against the plateau arm (+ 20 or more) as the lines above it are
+    head = "- LatentFB+closed-loop@30 − LatentFB+closed-loop: AUC +"
+    assert lines[-1].startswith(head) and 5 < float(lines[-1].removeprefix(head).split()[0]) < 11
+    assert lines[-1].endswith("→ adopt LatentFB+closed-loop@30 (paired by model)")
+    same = {**result, "outcomes": {"gauss": {**outcomes["gauss"], "LatentFB+closed-loop@30": outcomes["gauss"][
+        "LatentFB+closed-loop"]}}}  # fmt: skip
+    assert "AUC +0.0 [+0.0, +0.0]" in targets(same, comparisons(same))[-1]  # the same picks: no difference at all
+    assert targets(same, comparisons(same))[-1].endswith("(a tie goes to the shipped setting) (paired by model)")
+
+
+def test_the_selection_budget_run_reselects_the_shipped_models_of_both_lr_groups_runs():
+    preset, groups = PRESETS["selection_budget"], PRESETS["lr_groups"]
+    budget = fetchpush_options.arms(preset)
+    assert list(budget) == ["LatentFB"] and budget["LatentFB"].model == fetchpush_options.arms(groups)["LatentFB"].model
+    assert preset.seeds == groups.seeds + PRESETS["lr_groups_confirm"].seeds  # their models: cached, none retrained
+    assert preset.episode_seed == TUNING_SEED and preset.snapshot_every == groups.snapshot_every
+    assert fetchpush_options.twins(preset) == {"+closed-loop": 10, "+closed-loop@30": 30}  # the shipped 10, then 30
 
 
 def test_two_seeds_keep_the_seed_whose_pick_scored_higher_in_selection_and_a_tie_the_lower_seed():

@@ -281,6 +281,9 @@ def test_same_models_difference_is_the_crossed_interval_of_the_difference_table(
     assert (got["success"][0]["low"], got["success"][0]["high"]) == pytest.approx((s0["low"], s0["high"]), rel=1e-12)
     crossed = compare({"base": base, "variant": variant}, SCALES, "base")["comparisons"]["variant"]["auc"]
     assert width(got["auc"]) < width(crossed) / 3
+    # what the paired design detects (the tuning rule's bar): from the same interval's SE and degrees of freedom
+    assert got["auc"]["detectable"] == pytest.approx(detectable_difference(expected["se"], expected["df"]), rel=1e-12)
+    assert got["auc"]["detectable"] < crossed["detectable"] / 3
     with pytest.raises(LatentFBError, match="b: expected the same models and episodes as a"):
         same_models_difference(variant[:2], base, SCALES)
 

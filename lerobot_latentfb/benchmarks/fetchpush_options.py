@@ -57,6 +57,9 @@ class OptionsPreset:
     # (name + SELECTED): the snapshot with the best Gaussian AUC on `selection_episodes` per σ of SELECTION_SEED …
     snapshot_every: int = 0
     selection_episodes: int = 10
+    # each n: a further twin per arm (name + SELECTED + f"@{n}"), chosen the same way on n episodes per σ of the same
+    # selection seeds, so a report compares selection budgets on the same models
+    more_selection_episodes: tuple[int, ...] = ()
     n_skills: int = 20  # C (the quick benchmark's LatentFB(20))
     dart_noise: float = 0.3  # DART execution-noise std (the study's coverage finding)
     val_fraction: float = 0.1  # last episodes held out for the plateau criterion
@@ -169,10 +172,19 @@ PRESETS = {
     # at seeds 10 … 17, as the 6-seed screen's was before seed 16 took it away, so only new seeds can test it.
     "lr_groups_confirm": replace(RELIABILITY, seeds=tuple(range(18, 26)),
                                  arms={name: LR_GROUP_ARMS[name] for name in ("LatentFB", "LatentFB-slowfeedback")}),
+    # Selection's budget, on the shipped LatentFB of lr_groups and lr_groups_confirm (the same design and --work_dir:
+    # every model and its 10-episode selection is cached, so this run only sweeps snapshots and evaluates picks). The
+    # two-seed section found the 10-episode selection misranking seeds (lr_groups' pair 10/11 kept 82.0 over 86.7),
+    # and the README's latentfb-select command uses 30. 30, set before any run: a snapshot's selection AUC then has a
+    # binomial SE of about 4 points instead of 7 (success near 80% at each of the 4 σ).
+    # 16 seeds (10 … 25): both runs' shipped models, so the SD target is read on more than 8 seeds.
+    "selection_budget": replace(RELIABILITY, seeds=tuple(range(10, 26)), arms={"LatentFB": {}},
+                                more_selection_episodes=(30,)),
     "ema_tiny": OptionsPreset(8, TINY_PLATEAU, (10, 11), {"gauss": (0.0, 0.3)}, 2, n_skills=4, val_fraction=0.25,
                               batch_size=32, workers=1, arms={"LatentFB": {}, "LatentFB-EMA": {"ema_decay": 0.9},
                                                               "LatentFB-meanz": {"sample_latent": False}},
-                              episode_seed=TUNING_SEED, snapshot_every=5, selection_episodes=1),
+                              episode_seed=TUNING_SEED, snapshot_every=5, selection_episodes=1,
+                              more_selection_episodes=(2,)),
 }  # fmt: skip
 
 
@@ -182,44 +194,63 @@ def arms(preset: OptionsPreset) -> dict[str, Arm]:
             for name, extra in preset.arms.items()}  # fmt: skip
 
 
-def selection_name(arm: Arm, seed: int) -> str:
-    """The key of one (arm, training seed)'s closed-loop selection: its model's name for an arm that executes each
-    snapshot as saved, so the selections cached before this key are read under it."""
-    return f"{arm.label}_s{seed}"
+def twins(preset: OptionsPreset) -> dict[str, int]:
+    """Each closed-loop-selected twin's name suffix → its selection episodes per σ: SELECTED on `selection_episodes`,
+    then one per `more_selection_episodes`."""
+    return {SELECTED: preset.selection_episodes, **{f"{SELECTED}@{n}": n for n in preset.more_selection_episodes}}
+
+
+def selection_name(arm: Arm, seed: int, suffix: str = SELECTED) -> str:
+    """The key of one (arm, training seed, twin)'s closed-loop selection: for the SELECTED twin, its model's name for
+    an arm that executes each snapshot as saved, so the selections cached before this key are read under it."""
+    return f"{arm.label}_s{seed}" if suffix == SELECTED else f"{arm.label}{suffix}_s{seed}"
 
 
 def select_snapshots(named: dict[str, Arm], chunk: tuple[int, ...], preset: OptionsPreset, root: Path,
                      reference: Path, launcher: str) -> dict[str, dict[str, Any]]:  # fmt: skip
-    """Per (arm, training seed) (`selection_name`), its closed-loop checkpoint selection (`jobs.closed_loop_selection`)
-    under the arm's execution: the Gaussian grid, on `selection_episodes` per σ of the selection episodes
-    (SELECTION_SEED …), never the episodes that score the pick. Each entry also names its model and arm."""
+    """Per (arm, training seed, twin) (`selection_name`), its closed-loop checkpoint selection
+    (`jobs.closed_loop_selection`) under the arm's execution: the Gaussian grid, on the twin's episodes per σ of the
+    selection episodes (SELECTION_SEED …), never the episodes that score the pick. Each entry also names its model,
+    arm and twin."""
     scales = preset.scales["gauss"]
-    cache = eval_cache(root, SELECTION_SEED, preset.selection_episodes, scales) / "snapshots"
     env = FetchPushEnvConfig(render_mode=None)
-    picks = [(name, arm, s) for s in chunk for name, arm in named.items()]
-    jobs = [(root / "train" / arm.model.with_seed(s).name, env, scales, SELECTION_SEED, preset.selection_episodes,
-             reference, cache / f"{selection_name(arm, s)}.json", arm.execution) for _, arm, s in picks]  # fmt: skip
-    chosen = run_jobs(closed_loop_selection, jobs, preset.workers, launcher, "closed-loop selection")
-    return {selection_name(arm, s): {**c, "model": arm.model.with_seed(s).name, "arm": name}
-            for (name, arm, s), c in zip(picks, chosen, strict=True)}  # fmt: skip
+    out: dict[str, dict[str, Any]] = {}
+    # one twin after the other: two jobs on one model at once would both write its execution variants
+    for suffix, n in twins(preset).items():
+        picks = [(name, arm, s) for s in chunk for name, arm in named.items()]
+        # the cache folder holds the episode count, so each budget's sweep of a model has a file of its own
+        cache = eval_cache(root, SELECTION_SEED, n, scales) / "snapshots"
+        jobs = [(root / "train" / arm.model.with_seed(s).name, env, scales, SELECTION_SEED, n, reference,
+                 cache / f"{arm.label}_s{s}.json", arm.execution) for _, arm, s in picks]  # fmt: skip
+        chosen = run_jobs(closed_loop_selection, jobs, preset.workers, launcher,
+                          f"closed-loop selection{suffix.removeprefix(SELECTED)}")  # fmt: skip
+        out.update({selection_name(arm, s, suffix): {**c, "model": arm.model.with_seed(s).name, "arm": name,
+                                                     "twin": name + suffix, "selection_episodes": n}
+                    for (name, arm, s), c in zip(picks, chosen, strict=True)})  # fmt: skip
+    return out
 
 
 def evaluate_selected(named: dict[str, Arm], chunk: tuple[int, ...], selection: dict[str, dict[str, Any]],
                       preset: OptionsPreset, root: Path, reference: Path, kind: str,
                       launcher: str) -> dict[str, dict[int, dict[str, Any]]]:  # fmt: skip
-    """Per selected arm name (an arm's name + SELECTED), {training seed: the sweep of its chosen snapshot under the
+    """Per twin name (an arm's name + a `twins` suffix), {training seed: the sweep of its chosen snapshot under the
     arm's execution}, on the same episodes and noise draws as `evaluate_all`'s arms (the chosen step in the file
-    name; `jobs.cached_sweep` re-evaluates a sweep of the same name made from another checkpoint)."""
+    name, so twins that chose the same snapshot share one sweep; `jobs.cached_sweep` re-evaluates a sweep of the same
+    name made from another checkpoint)."""
     scales = preset.scales[kind]
     cache = eval_cache(root, preset.episode_seed, preset.n_episodes, scales, kind)
-    runs = []
-    for name, arm in named.items():
-        for s in chunk:
-            chosen = selection[selection_name(arm, s)]
-            label = f"{arm.label}{SELECTED}_s{s}"
-            runs.append((name + SELECTED, s, Path(chosen["checkpoint"]), label, f"{label}_step{chosen['chosen_step']}"))
-    return sweep_runs(runs, scales, preset.episode_seed, preset.n_episodes, reference, cache, kind, preset.workers,
-                      f"{kind}: selected", launcher)  # fmt: skip
+    out: dict[str, dict[int, dict[str, Any]]] = {}
+    for suffix in twins(preset):  # one twin after the other: a later twin's pick of the same step reads the cache
+        runs = []
+        for name, arm in named.items():
+            for s in chunk:
+                chosen = selection[selection_name(arm, s, suffix)]
+                label, step = f"{arm.label}{SELECTED}_s{s}", chosen["chosen_step"]
+                runs.append((name + suffix, s, Path(chosen["checkpoint"]), label, f"{label}_step{step}"))
+        desc = f"{kind}: selected{suffix.removeprefix(SELECTED)}"
+        out.update(sweep_runs(runs, scales, preset.episode_seed, preset.n_episodes, reference, cache, kind,
+                              preset.workers, desc, launcher))  # fmt: skip
+    return out
 
 
 def run_options(preset_name: str, output_dir: Path, work_dir: Path, command: str,
@@ -280,10 +311,10 @@ def run_options(preset_name: str, output_dir: Path, work_dir: Path, command: str
 
 
 def labels(named: dict[str, Arm], preset: OptionsPreset) -> dict[str, str]:
-    """Report name → model label of every arm, and of each arm's closed-loop-selected twin."""
+    """Report name → model label of every arm, and of each arm's closed-loop-selected twins."""
     out = {name: arm.label for name, arm in named.items()}
     if preset.snapshot_every:
-        out.update({name + SELECTED: arm.label + SELECTED for name, arm in named.items()})
+        out.update({name + suffix: arm.label + suffix for suffix in twins(preset) for name, arm in named.items()})
     return out
 
 

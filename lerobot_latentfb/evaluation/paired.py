@@ -429,7 +429,8 @@ def same_models_difference(b: np.ndarray, a: np.ndarray, scales: Sequence[float]
     one arm), so the seed term is the spread of the per-model differences: the models' own seed-to-seed spread,
     common to both arms, cancels. (`compare` treats two arms' seeds as independent draws: right for two trained
     arms, too wide here.) Returns {auc: {difference, low, high, verdict}, success: [{scale, difference, low, high,
-    verdict}, ...]} in points of success (fractions)."""
+    verdict}, ...]} in points of success (fractions); the AUC's row also gives the difference this design detects
+    (`detectable_difference`), for the tuning rule."""
     x_scales = check_scales(scales)
     checked = check_arms({"a": a, "b": b}, x_scales, "a")
     if checked["a"].shape != checked["b"].shape:
@@ -439,10 +440,12 @@ def same_models_difference(b: np.ndarray, a: np.ndarray, scales: Sequence[float]
 
     def row(table: np.ndarray) -> dict:
         d = crossed_interval(table, alpha=alpha, bounds=(-1.0, 1.0))
-        return {"difference": d["mean"], "low": d["low"], "high": d["high"], "verdict": verdict(d["low"], d["high"])}
+        return {"difference": d["mean"], "low": d["low"], "high": d["high"], "verdict": verdict(d["low"], d["high"]),
+                "se": d["se"], "df": d["df"]}  # fmt: skip
 
+    auc = row(np.einsum("tse,s->te", diff, auc_weights(x_scales)))
     return {
-        "auc": row(np.einsum("tse,s->te", diff, auc_weights(x_scales))),
+        "auc": {**auc, "detectable": detectable_difference(auc["se"], auc["df"], alpha)},
         "success": [{"scale": float(scale), **row(diff[:, s])} for s, scale in enumerate(x_scales)],
     }
 

@@ -8,7 +8,7 @@ from typing import Any
 import matplotlib
 import numpy as np
 
-from lerobot_latentfb.evaluation.paired import auc_of_curves, compare, sd_interval
+from lerobot_latentfb.evaluation.paired import auc_of_curves, compare, same_models_difference, sd_interval
 from lerobot_latentfb.provenance import header
 from lerobot_latentfb.reports.intervals import (
     CAPPED,
@@ -26,6 +26,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 P, PI, EXPERT = "LatentFB-P", "LatentFB-PI", "scripted expert"
 SELECTED = "+closed-loop"  # the name suffix of an arm's twin with closed-loop checkpoint selection (fetchpush_options)
+BUDGET = "@"  # SELECTED + BUDGET + n: a further twin, chosen on n selection episodes per σ (a selection budget)
 KIND_AXIS = {
     "gauss": "iid Gaussian sensor noise per step, std σ × data std",
     "bias": "a constant sensor bias per episode: one N(0, (σ × data std)²) offset drawn at its start",
@@ -107,6 +108,19 @@ def reliability_targets(result: dict[str, Any], comps: dict[str, dict[str, Any]]
         if c["arms"][arm]["fixed"]:
             continue
         lines.append(tuning_decision(arm, c["reference"], d["auc"], bool(cap), missing))
+    return lines + budget_decisions(result, bool(cap), missing)
+
+
+def budget_decisions(result: dict[str, Any], is_capped: bool, missing: list[int]) -> list[str]:
+    """Each selection-budget twin (name + SELECTED + BUDGET + n) against its arm's SELECTED twin, the shipped budget:
+    the same trained models and episodes, so the interval pairs each model with itself (`same_models_difference`:
+    the seed spread both share cancels) and the difference is the budget's alone; the tuning rule decides."""
+    scales, x = result["scales"]["gauss"], arrays(result, "gauss")
+    lines = []
+    for twin in (arm for arm in result["arms"] if SELECTED + BUDGET in arm):
+        base = twin.split(BUDGET)[0]
+        d = same_models_difference(x[twin], x[base], scales)["auc"]
+        lines.append(tuning_decision(twin, base, d, is_capped, missing) + " (paired by model)")
     return lines
 
 
@@ -161,6 +175,12 @@ def selected_model(result: dict[str, Any], key: str) -> tuple[str, str]:
     return model, chosen.get("arm", result["models"][model])
 
 
+def twin_of(result: dict[str, Any], key: str) -> str:
+    """The report arm that executes one closed-loop selection's pick; results from before selection budgets have
+    one twin per arm, its name + SELECTED."""
+    return result["selection"][key].get("twin", selected_model(result, key)[1] + SELECTED)
+
+
 def plot_curves(result: dict[str, Any], path: Path) -> None:
     """Learning curves of every model: closed-loop AUC of each snapshot on the selection episodes (the chosen one
     starred) and the held-out action error the plateau reads (the kept step crossed), coloured by arm; a model that
@@ -168,15 +188,15 @@ def plot_curves(result: dict[str, Any], path: Path) -> None:
     fig, (closed, held) = plt.subplots(1, 2, figsize=(11, 3.8))
     colours = {name: f"C{i}" for i, name in enumerate(result["arms"])}
     for key, chosen in result["selection"].items():
-        model, arm = selected_model(result, key)
-        closed.plot(chosen["steps"], [100 * a for a in chosen["auc"]], color=colours[arm], alpha=0.7, lw=1)
-        closed.plot(chosen["chosen_step"], 100 * max(chosen["auc"]), marker="*", ms=10, color=colours[arm])
+        twin = twin_of(result, key)
+        closed.plot(chosen["steps"], [100 * a for a in chosen["auc"]], color=colours[twin], alpha=0.7, lw=1)
+        closed.plot(chosen["chosen_step"], 100 * max(chosen["auc"]), marker="*", ms=10, color=colours[twin])
     for model, arm in result["models"].items():
         colour, curve = colours[arm], result["training"][model]["curve"]
         held.plot([r["step"] for r in curve], [r["val_action_mse"] for r in curve], color=colour, alpha=0.7, lw=1)
         kept = next(r for r in curve if r["step"] == result["training"][model]["kept_step"])
         held.plot(kept["step"], kept["val_action_mse"], marker="x", ms=8, color=colour)
-    for name in dict.fromkeys(selected_model(result, key)[1] for key in result["selection"]):
+    for name in dict.fromkeys(twin_of(result, key) for key in result["selection"]):
         closed.plot([], [], color=colours[name], label=name)
     closed.set(xlabel="training step", ylabel="AUC on the selection episodes (%)", ylim=(0, 100),
                title="closed loop, every snapshot (★ chosen)")  # fmt: skip
@@ -207,8 +227,11 @@ def selection_lines(result: dict[str, Any]) -> list[str]:
     lines = ["## Closed-loop checkpoint selection", "",
              f"Every model saved its weights every {p['snapshot_every']} steps; the twin arm (name{SELECTED}) executes "
              f"the snapshot with the best Gaussian AUC on {p['selection_episodes']} episodes per σ of seeds "
-             f"{result['selection_seed']}… (apart from the episodes above, which score the pick). The plateau's model "
-             f"is the one with the best held-out action error. {selection_execution(result)}", "",
+             f"{result['selection_seed']}… (apart from the episodes above, which score the pick)"
+             + "".join(f"; the twin name{SELECTED}{BUDGET}{n} chooses the same way on the first {n} episodes per σ"
+                       for n in p.get("more_selection_episodes", ()))
+             + f". The plateau's model is the one with the best held-out action error. {selection_execution(result)}",
+             "",
              "| model | steps run | plateau's kept step | chosen step | selection AUC of the chosen snapshot | "
              "selection AUC, every snapshot |", "|---|---|---|---|---|---|"]  # fmt: skip
     for name, chosen in result["selection"].items():
@@ -256,7 +279,7 @@ def two_seed_lines(result: dict[str, Any], comps: dict[str, dict[str, Any]]) -> 
     arm: its disjoint pairs of consecutive seeds (independent replicates of the recipe) and every pair (more of
     them, not independent), beside one seed's closed-loop pick."""
     c = comps["gauss"]
-    arms = [arm for arm in c["arms"] if arm.endswith(SELECTED)]
+    arms = [arm for arm in c["arms"] if SELECTED in arm]
     if not arms:
         return []
     lines = ["## Two seeds, the better one kept in closed loop", "",
@@ -266,9 +289,8 @@ def two_seed_lines(result: dict[str, Any], comps: dict[str, dict[str, Any]]) -> 
              "independent replicates.",
              ""]  # fmt: skip
     for arm in arms:
-        base = arm.removesuffix(SELECTED)
         picked = {seed_of(key): max(chosen["auc"]) for key, chosen in result["selection"].items()
-                  if selected_model(result, key)[1] == base}  # fmt: skip
+                  if twin_of(result, key) == arm}  # fmt: skip
         seeds = sorted(int(s) for s in result["outcomes"]["gauss"][arm])
         auc = dict(zip(seeds, per_seed_auc(c, arm, result, "gauss"), strict=True))
         if len(seeds) < 2:  # a partial run's first chunk of one seed: no pair yet
@@ -291,7 +313,9 @@ def write_options_report(result: dict[str, Any], output_dir: Path) -> Path:
     steps = [t["steps"] for t in result["training"].values()]
     is_pi = PI in result["arms"]
     options = {name: extra for name, extra in p.get("arms", {}).items() if extra}
-    options.update({name: "closed-loop checkpoint selection" for name in result["arms"] if name.endswith(SELECTED)})
+    options.update({name: "closed-loop checkpoint selection" + (f" on {name.split(BUDGET)[1]} episodes per σ"
+                                                                 if BUDGET in name else "")
+                    for name in result["arms"] if SELECTED in name})  # fmt: skip
     lines = [
         "# FetchPush: LatentFB with the P law (eq. 2) vs the latent PI controller"
         if is_pi
