@@ -37,7 +37,7 @@ from lerobot_latentfb.benchmarks.jobs import closed_loop_selection, run_jobs, tr
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
 from lerobot_latentfb.provenance import provenance, started
-from lerobot_latentfb.reports.options_report import SELECTED, write_options_report
+from lerobot_latentfb.reports.options_report import BUDGET, SELECTED, write_options_report
 from lerobot_latentfb.training import Plateau
 
 PI_KEYS = ("integral_window", "integral_limit", "integral_switch")  # the PI arm's controller settings (defaults)
@@ -57,7 +57,7 @@ class OptionsPreset:
     # (name + SELECTED): the snapshot with the best Gaussian AUC on `selection_episodes` per σ of SELECTION_SEED …
     snapshot_every: int = 0
     selection_episodes: int = 10
-    # each n: a further twin per arm (name + SELECTED + f"@{n}"), chosen the same way on n episodes per σ of the same
+    # each n: a further twin per arm (name + SELECTED + BUDGET + n), chosen the same way on n episodes per σ of the same
     # selection seeds, so a report compares selection budgets on the same models
     more_selection_episodes: tuple[int, ...] = ()
     n_skills: int = 20  # C (the quick benchmark's LatentFB(20))
@@ -197,7 +197,8 @@ def arms(preset: OptionsPreset) -> dict[str, Arm]:
 def twins(preset: OptionsPreset) -> dict[str, int]:
     """Each closed-loop-selected twin's name suffix → its selection episodes per σ: SELECTED on `selection_episodes`,
     then one per `more_selection_episodes`."""
-    return {SELECTED: preset.selection_episodes, **{f"{SELECTED}@{n}": n for n in preset.more_selection_episodes}}
+    more = {f"{SELECTED}{BUDGET}{n}": n for n in preset.more_selection_episodes}
+    return {SELECTED: preset.selection_episodes, **more}
 
 
 def selection_name(arm: Arm, seed: int, suffix: str = SELECTED) -> str:
