@@ -216,9 +216,9 @@ def select_snapshots(named: dict[str, Arm], chunk: tuple[int, ...], preset: Opti
     scales = preset.scales["gauss"]
     env = FetchPushEnvConfig(render_mode=None)
     out: dict[str, dict[str, Any]] = {}
+    picks = [(name, arm, s) for s in chunk for name, arm in named.items()]
     # one twin after the other: two jobs on one model at once would both write its execution variants
     for suffix, n in twins(preset).items():
-        picks = [(name, arm, s) for s in chunk for name, arm in named.items()]
         # the cache folder holds the episode count, so each budget's sweep of a model has a file of its own
         cache = eval_cache(root, SELECTION_SEED, n, scales) / "snapshots"
         jobs = [(root / "train" / arm.model.with_seed(s).name, env, scales, SELECTION_SEED, n, reference,
