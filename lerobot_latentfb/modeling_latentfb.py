@@ -18,6 +18,7 @@ from lerobot_latentfb.equations import ema_decay, ema_update
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.heads import BCHead, SkillHead, SkillInference
 from lerobot_latentfb.model_card import model_card
+from lerobot_latentfb.processor_latentfb import check_stats
 
 
 class LatentFB(nn.Module):
@@ -175,9 +176,14 @@ class LatentFBPolicy(PreTrainedPolicy):
     config_class = LatentFBConfig
     name = "latentfb"
 
-    def __init__(self, config: LatentFBConfig, dataset_meta=None, **kwargs):
+    def __init__(self, config: LatentFBConfig, dataset_meta=None, dataset_stats=None, **kwargs):
         super().__init__(config)
         config.validate_features()
+        if dataset_stats is not None:
+            # make_policy passes the stats lerobot-train's processors will normalise with, also when fine-tuning
+            # (--policy.path), where LeRobot rebuilds the saved normaliser with them and never calls our processor
+            # factory: a key they lack (e.g. renamed by a --rename_map) would pass through unnormalised.
+            check_stats(config, dataset_stats)
         resolve_tasks(config, dataset_meta)  # LeRobot's make_policy passes the dataset's metadata here
         self.config = config
         self.model = LatentFB(config)

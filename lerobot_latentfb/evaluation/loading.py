@@ -19,7 +19,7 @@ from lerobot.processor import PolicyProcessorPipeline
 from safetensors.torch import load_file
 
 from lerobot_latentfb.errors import LatentFBError
-from lerobot_latentfb.processor_latentfb import REQUIRED_STATS
+from lerobot_latentfb.processor_latentfb import REQUIRED_STATS, stats_needed
 
 CONFIG_FILE = "config.json"
 # Where lerobot-train puts the newest checkpoint of an output_dir.
@@ -126,18 +126,22 @@ def saved_normalizers(path: Path, processor_file: str) -> list[tuple[dict, dict[
     return found
 
 
-def check_normalizer_stats(name: str, path: Path) -> None:
+def check_normalizer_stats(name: str, path: Path, cfg: PreTrainedConfig) -> None:
     """Raise a LatentFBError for the first feature a checkpoint's saved (un)normaliser normalises without the
-    stats its mode reads (`REQUIRED_STATS`).
+    stats its mode reads (`REQUIRED_STATS`), and for the first feature `cfg` normalises that the saved normaliser
+    (inputs and action) or unnormaliser (action) does not hold at all.
 
     LeRobot passes such a feature through unnormalised and says nothing (LeRobot #3674: a silent 0% success);
-    the latentfb processors check their stats when they are built, but a saved ACT or Diffusion checkpoint, or
-    one whose stats files were edited, is only ever checked here.
+    the latentfb processors check their stats when they are built, but a saved ACT or Diffusion checkpoint, one
+    whose processors were built before its features were known, or one whose stats files were edited, is only ever
+    checked here.
     """
+    wanted = {PREPROCESSOR_FILE: {**cfg.input_features, **cfg.output_features}, POSTPROCESSOR_FILE: cfg.output_features}
     for processor_file in NORMALIZER_STEPS:
         if not (path / processor_file).is_file():
             continue  # make_pre_post_processors names a missing processor itself
-        for config, stats in saved_normalizers(path, processor_file):
+        saved = saved_normalizers(path, processor_file)
+        for config, stats in saved:
             norm_map = config.get("norm_map", {})
             for key, feature in config.get("features", {}).items():
                 mode = NormalizationMode(norm_map.get(feature["type"], NormalizationMode.IDENTITY.value))
@@ -151,6 +155,16 @@ def check_normalizer_stats(name: str, path: Path) -> None:
                         "retrain (lerobot-train saves the dataset's meta/stats.json with the processors) or "
                         "re-save the checkpoint's processors with stats for every feature",
                     )
+        held = {key for config, _ in saved for key in config.get("features", {})}
+        for key, feature in wanted[processor_file].items():
+            if stats_needed(cfg, feature) and key not in held:
+                raise LatentFBError(
+                    f"{NORMALIZER_STEPS[processor_file]} features of policy {name!r}",
+                    f"{key!r}, which its config normalises ({feature.type.name})",
+                    f"features {sorted(held)} in {path / processor_file}",
+                    "rebuild the processors after make_policy has set the config's features (LeRobot's "
+                    "test_policy order builds them first, over none) and save them again, or retrain",
+                )
 
 
 def check_skill_head(cfg: PreTrainedConfig, flag: str) -> None:
@@ -191,7 +205,7 @@ def load_policy(
     if env_cfg is not None:
         # Before make_policy, which overwrites output_features with the env's and loads weights non-strictly.
         check_features(name, cfg, env_cfg)
-    check_normalizer_stats(name, path)
+    check_normalizer_stats(name, path, cfg)
     # LeRobot prints "Loading weights from local directory" on every load: one line per arm in a sweep's output
     with contextlib.redirect_stdout(io.StringIO()):
         if env_cfg is not None:

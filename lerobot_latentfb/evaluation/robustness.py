@@ -139,7 +139,7 @@ def prepare_checkpoint(
     ckpt = resolve_checkpoint(path)
     cfg = config_of(ckpt)
     check_features(name, cfg, env_cfg)
-    check_normalizer_stats(name, ckpt)
+    check_normalizer_stats(name, ckpt, cfg)
     ref = reference or ReferenceStats(str(ckpt), "checkpoint", load_normalizer_stats(ckpt))
     obs_stds = noise_stds(ref.stats, _noise_keys(name, cfg, noise_keys, env_token_keys(env_cfg)), ref.source)
     action_stds = noise_stds(ref.stats, [ACTION], ref.source) if plant > 0 else {}
