@@ -247,8 +247,8 @@ def test_camera_policy_with_a_resize_checks_against_lerobots_480_metaworld_env(t
         out = train_in_memory(cfg, dataset, 2, 8, 0, tmp_path / name, progress=False)
         if resize is None:
             with raises("observation.image.*env 'metaworld' to provide"):
-                prepare_checkpoint(name, out, env, None, 0.0)
+                prepare_checkpoint(name, out, env, None, False)
             continue
         reference = load_reference_stats(root)
-        _, _, stds, _ = prepare_checkpoint(name, out, env, ["observation.image", "observation.state"], 0.0, reference)
+        _, _, stds, _ = prepare_checkpoint(name, out, env, ["observation.image", "observation.state"], False, reference)
         assert stds["observation.image"].shape == (3, 1, 1) and stds["observation.state"].shape == (4,)

@@ -222,8 +222,8 @@ def robustness(paths: list[Path], names: list[str], env: EnvConfig, scales: tupl
                trajectory_key: str | None = None, noise_kind: str = "gauss") -> dict[str, Any]:  # fmt: skip
     """One robustness sweep of `paths` (named `names`; none with `include_expert` alone: the scripted expert) on
     episode seeds `seed` …, the noise std being σ × `reference`'s (plant noise: `plant` × the action std), cached
-    in `out`; `trajectory_key`: keep each episode's raw observation of that key; `noise_kind`: gauss | bias | hold |
-    delay | dropout | action_delay (`noise.NOISE_KINDS`; `scales` are its severities, `evaluate_robustness`)."""
+    in `out`; `trajectory_key`: keep each episode's raw observation of that key; `noise_kind`: one of
+    `noise.NOISE_KINDS` (`scales` are its severities, `evaluate_robustness`)."""
     cached = cached_sweep(out, paths)
     if cached is not None:
         return cached

@@ -236,7 +236,7 @@ def evaluate_latent_frechet(
         raise LatentFBError("n_episodes", "an integer ≥ 2 (a covariance per time step)", repr(n_episodes), "pass 10")
     # Fail fast on every checkpoint (features, stats, head) and the dataset before the first rollout.
     prepared = [
-        prepare_checkpoint(name, path, env_cfg, noise_keys, max(plant_scales))
+        prepare_checkpoint(name, path, env_cfg, noise_keys, max(plant_scales) > 0)
         for name, path in zip(names, policy_paths, strict=True)
     ]
     for name, ckpt, *_ in prepared:
@@ -300,7 +300,7 @@ def rollout_episodes(
     the executed argmax of p(δ|z), z = `last_latent`; actions in the policy's normalised units)."""
     name = default_name(path)
     check_inputs([name], [path], [0.0], n_episodes, batch_size)
-    _, ckpt, _, _ = prepare_checkpoint(name, path, env_cfg, None, 0.0)
+    _, ckpt, _, _ = prepare_checkpoint(name, path, env_cfg, None, False)
     check_skill_head(config_of(ckpt), f"policy {name!r}")  # z_t per step: skill heads
     stats = load_normalizer_stats(ckpt)[ACTION]
     n_envs = min(batch_size, n_episodes)

@@ -22,6 +22,13 @@ distinct failure modes:
 - `action_delay`: the plant executes the action the policy produced k steps earlier: actuation latency. During the
   first k steps it repeats the episode's first action (the FIFO of `delay`, primed with the first value) rather
   than a zero action, which is no neutral command for absolute (e.g. position) action spaces.
+- `action_bias`: one N(0, (σ·std)²) offset per episode and action dimension added to the executed action, in the
+  env's action units (std: the training actions'): a constant plant disturbance (a miscalibrated actuator, a
+  constant external force), the disturbance an integral term is meant to cancel. The action twin of `bias`.
+- `action_drift`: a random walk added to the executed action, its per-step increment N(0, (σ·std/√T)²) with T the
+  env's episode step limit, so that its std reaches σ·std at the episode's end: a slowly varying disturbance
+  (a drifting offset, a load that builds up). Both draw from their own stream (`DISTURBANCE_STREAM`), so adding
+  one leaves the plant noise's draws unchanged, and σ scales the same standard-normal draws at every severity.
 
 The fixed plant noise (`plant_noise_scale`) is the `gauss` kind applied to the executed action at every arm of a
 sweep, on its own stream; a sweep's kind acts at the swept severity on its side (`noise_steps`). Each kind has a
@@ -60,6 +67,7 @@ from lerobot_latentfb.evaluation.loading import LAST_CHECKPOINT, PREPROCESSOR_FI
 DATASET_STATS_FILE = Path("meta/stats.json")
 # Independent RNG streams per episode seed, so observation and plant noise never share draws.
 OBS_STREAM, ACTION_STREAM = 0, 1
+DISTURBANCE_STREAM = 2  # action_bias / action_drift; their sweeps record SEEDING with it (older results: SEEDING)
 # Mixed into every noise seed. Without it, `default_rng([seed, 0])` is bit for bit `default_rng(seed)` (numpy
 # pads short entropy with zero words), the generator gymnasium envs place their objects with on
 # `reset(seed)`: the noise then reused the very draws that placed the FetchPush block and goal.
@@ -68,6 +76,7 @@ NOISE_SALT = 0x4E4F4953  # "NOIS"
 # variation, so σ × it would be no meaningful noise; such dimensions are left unperturbed (and reported).
 MIN_STD = 1e-8
 SEEDING = "SeedSequence(entropy=[NOISE_SALT, episode_seed, stream], spawn_key=(crc32(key),)); stream 0 obs, 1 plant"
+DISTURBANCE_SEEDING = f"{SEEDING}, 2 action_bias / action_drift"
 # imagecorruptions 1.1.2's 15 common corruptions less the two that fail on today's stack: glass_blur (scikit-image
 # ≥ 0.19 dropped its `multichannel` argument) and fog (NumPy 2 removed np.float_). Measured at 128² on this machine's
 # CPU: 0.2 (pixelate) to 32 ms (zoom_blur) a frame.
@@ -80,7 +89,8 @@ CORRUPTIONS_INSTALL = (
 )
 # act on the observation the policy sees
 OBSERVATION_KINDS = ("gauss", "bias", "hold", "delay", "dropout", *CAMERA_KINDS)
-ACTION_KINDS = ("action_delay",)  # act on the action the plant executes
+DISTURBANCE_KINDS = ("action_bias", "action_drift")  # added to the executed action: plant disturbances
+ACTION_KINDS = ("action_delay", *DISTURBANCE_KINDS)  # act on the action the plant executes
 NOISE_KINDS = OBSERVATION_KINDS + ACTION_KINDS
 PROBABILITY_KINDS = ("hold", "dropout")  # severity: a probability in [0, 1]
 DELAY_KINDS = ("delay", "action_delay")  # severity: a whole number of steps
@@ -91,6 +101,9 @@ SEVERITIES = {  # what a kind's severity `scale` means (recorded in every result
     "delay": "k steps: the observation of step t − k (the episode's first during the first k steps)",
     "dropout": "p ∈ [0, 1]: per step, the probability that each dimension reads its reference mean",
     "action_delay": "k steps: the plant executes the policy's action of step t − k (its first during the first k)",
+    "action_bias": "σ: one N(0, (σ·std)²) offset per episode added to the executed action (std: the actions')",
+    "action_drift": "σ: a random walk added to the executed action, per-step std σ·std/√T (T: the episode's step "
+    "limit), so σ·std at its end",
     **{f"camera_{name}": f"severity 0–5: imagecorruptions' {name} on every camera frame (0: clean)"
        for name in CORRUPTIONS},
 }  # fmt: skip
@@ -104,6 +117,8 @@ SEVERITY_GRIDS: dict[str, tuple[float, ...]] = {  # each kind's default sweep (i
     "delay": DELAYS,
     "dropout": PROBABILITIES,
     "action_delay": DELAYS,
+    "action_bias": PAPER_SCALES,  # the σ axis of bias: the same size of offset, on the other side of the loop
+    "action_drift": PAPER_SCALES,
     **{kind: CORRUPTION_SEVERITIES for kind in CAMERA_KINDS},
 }
 
@@ -420,19 +435,54 @@ class ObservationNoiseStep(ObservationProcessorStep, _SeededNoise):
 
 @dataclass
 class ActionNoiseStep(ActionProcessorStep, _SeededNoise):
-    """The executed (unnormalised) action: the policy's action `delay` steps earlier (kind action_delay), plus
-    seeded Gaussian plant noise of std `scale` × the action std; scale 0 and delay 0 are a no-op."""
+    """The executed (unnormalised) action: the policy's action `delay` steps earlier (kind action_delay), plus a
+    plant disturbance (`disturbance` at severity `disturbance_scale`: action_bias or action_drift), plus seeded
+    Gaussian plant noise of std `scale` × the action std; scale 0, delay 0 and disturbance_scale 0 are a no-op."""
 
     STREAM: ClassVar[int] = ACTION_STREAM
     delay: int = 0  # action_delay's k: the action of k steps earlier (the episode's first during the first k)
+    disturbance: str = "action_bias"  # one of DISTURBANCE_KINDS, added at severity disturbance_scale
+    disturbance_scale: float = 0.0  # its σ (× the action std)
+    _walk_rngs: list[np.random.Generator] = field(default_factory=list, init=False, repr=False)
+    _disturbance: np.ndarray | None = field(default=None, init=False, repr=False)
+    _episode_length: int = field(default=1, init=False, repr=False)
 
     def __post_init__(self):
         validate_scale(self.scale, "plant_noise_scale")
         self.delay = int(check_severity("action_delay", self.delay, "action_delay"))
+        check_noise_kind(self.disturbance, DISTURBANCE_KINDS)
+        self.disturbance_scale = check_severity(self.disturbance, self.disturbance_scale, "scale")
+        if self.disturbance_scale > 0 and ACTION not in self.stds:
+            raise LatentFBError(f"{self.disturbance} stds", f"the action std (key {ACTION!r})",
+                                f"stds for {sorted(self.stds)}", "pass the reference's action std")  # fmt: skip
+
+    def reseed(self, episode_seeds: Sequence[int], episode_length: int = 1) -> None:
+        """As `_SeededNoise.reseed`; `episode_length` is the T of action_drift's per-step std σ·std/√T."""
+        super().reseed(episode_seeds)
+        if isinstance(episode_length, bool) or not isinstance(episode_length, int) or episode_length < 1:
+            raise LatentFBError("episode_length", "a whole number of steps ≥ 1 (the env's step limit)",
+                                repr(episode_length), "pass the env's _max_episode_steps")  # fmt: skip
+        self._walk_rngs = [noise_generator(seed, DISTURBANCE_STREAM, ACTION) for seed in episode_seeds]
+        self._disturbance, self._episode_length = None, episode_length
+
+    def disturbed(self, action: torch.Tensor) -> torch.Tensor:
+        """`action` plus this step's disturbance per row: the episode's one offset (action_bias) or the random walk
+        advanced by one increment (action_drift), from the rows' own DISTURBANCE_STREAM generators."""
+        self._check_batch(action)
+        std = self.disturbance_scale * self.stds[ACTION]
+        if self.disturbance == "action_drift" or self._disturbance is None:
+            draws = np.stack([rng.standard_normal(action.shape[1:]) for rng in self._walk_rngs]) * std
+            if self.disturbance == "action_drift":  # one more increment of the walk
+                previous = 0 if self._disturbance is None else self._disturbance
+                draws = previous + draws / math.sqrt(self._episode_length)
+            self._disturbance = draws
+        return action + torch.from_numpy(self._disturbance).to(action.device, action.dtype)
 
     def action(self, action: torch.Tensor) -> torch.Tensor:
         if self.delay:
             action = self.delayed(ACTION, action, self.delay)
+        if self.disturbance_scale:
+            action = self.disturbed(action)
         return action if self.scale == 0 else self.add(ACTION, action)
 
     def transform_features(self, features):
@@ -454,6 +504,9 @@ def noise_steps(
     if check_noise_kind(kind) in CAMERA_KINDS:
         unused_stds = {key: np.zeros(1, dtype=np.float32) for key in cameras}
         return ObservationNoiseStep(unused_stds, scale, kind), ActionNoiseStep(action_stds, plant)
+    if kind in DISTURBANCE_KINDS:
+        return ObservationNoiseStep(obs_stds, 0.0), ActionNoiseStep(action_stds, plant, disturbance=kind,
+                                                                     disturbance_scale=scale)  # fmt: skip
     if kind in ACTION_KINDS:
         delay = int(check_severity(kind, scale, "scale"))
         return ObservationNoiseStep(obs_stds, 0.0), ActionNoiseStep(action_stds, plant, delay=delay)

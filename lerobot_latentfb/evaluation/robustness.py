@@ -46,6 +46,8 @@ from lerobot_latentfb.evaluation.loading import (
 )
 from lerobot_latentfb.evaluation.noise import (
     CAMERA_KINDS,
+    DISTURBANCE_KINDS,
+    DISTURBANCE_SEEDING,
     NOISE_SALT,
     OBSERVATION_KINDS,
     SEEDING,
@@ -131,18 +133,19 @@ def prepare_checkpoint(
     path: str | Path,
     env_cfg: EnvConfig,
     noise_keys: Sequence[str] | None,
-    plant: float,
+    perturbs_action: bool,
     reference: ReferenceStats | None = None,
 ) -> tuple[str, Path, dict, dict]:
     """Check one checkpoint against the env and its own normaliser stats, and read its noise stds from
-    `reference` (default: its own normaliser stats), without loading its weights."""
+    `reference` (default: its own normaliser stats), without loading its weights; the action's std only where
+    something perturbs the executed action (`perturbs_action`: plant noise or a disturbance kind)."""
     ckpt = resolve_checkpoint(path)
     cfg = config_of(ckpt)
     check_features(name, cfg, env_cfg)
     check_normalizer_stats(name, ckpt, cfg)
     ref = reference or ReferenceStats(str(ckpt), "checkpoint", load_normalizer_stats(ckpt))
     obs_stds = noise_stds(ref.stats, _noise_keys(name, cfg, noise_keys, env_token_keys(env_cfg)), ref.source)
-    action_stds = noise_stds(ref.stats, [ACTION], ref.source) if plant > 0 else {}
+    action_stds = noise_stds(ref.stats, [ACTION], ref.source) if perturbs_action else {}
     _check_std_shapes(name, {**cfg.input_features, **cfg.output_features}, {**obs_stds, **action_stds}, ref.source)
     return name, ckpt, obs_stds, action_stds
 
@@ -211,7 +214,7 @@ def policy_actor(name: str, ckpt: Path, env_cfg: EnvConfig, device: str | None) 
 
 
 def _expert_stds(
-    env_cfg: EnvConfig, noise_keys: Sequence[str] | None, reference: ReferenceStats, plant: float
+    env_cfg: EnvConfig, noise_keys: Sequence[str] | None, reference: ReferenceStats, perturbs_action: bool
 ) -> tuple[dict, dict]:
     """Reference noise stds of what the expert sees: `observation.state` (and the environment state where the env
     has one), each noised unless it is a task token or `noise_keys` leaves it out."""
@@ -221,7 +224,7 @@ def _expert_stds(
     else:
         keys = [key for key in seen if key not in env_token_keys(env_cfg)]
     obs_stds = noise_stds(reference.stats, keys, reference.source)
-    action_stds = noise_stds(reference.stats, [ACTION], reference.source) if plant > 0 else {}
+    action_stds = noise_stds(reference.stats, [ACTION], reference.source) if perturbs_action else {}
     _check_std_shapes(EXPERT_NAME, env_to_policy_features(env_cfg), {**obs_stds, **action_stds}, reference.source)
     return obs_stds, action_stds
 
@@ -437,13 +440,15 @@ def evaluate_kinds(
         return noise_means(reference.stats, obs_stds, reference.source) if "dropout" in kinds else {}
 
     rows = []
+    perturbs_action = plant > 0 or any(kind in DISTURBANCE_KINDS for kind in kinds)
     for name, path in zip(names, policy_paths, strict=True):
-        _, ckpt, obs_stds, action_stds = prepare_checkpoint(name, path, env_cfg, noise_keys, plant, reference)
+        _, ckpt, obs_stds, action_stds = prepare_checkpoint(name, path, env_cfg, noise_keys, perturbs_action,
+                                                            reference)  # fmt: skip
         build = partial(policy_actor, name, ckpt, env_cfg, device)
         cameras = camera_keys(config_of(ckpt))
         rows.append(Row(name, build, obs_stds, action_stds, str(ckpt), means(obs_stds), cameras))
     if include_expert:
-        obs_stds, action_stds = _expert_stds(env_cfg, noise_keys, reference, plant)
+        obs_stds, action_stds = _expert_stds(env_cfg, noise_keys, reference, perturbs_action)
         rows.append(Row(EXPERT_NAME, partial(expert_actor, env_cfg), obs_stds, action_stds, None, means(obs_stds), []))
     blind = [row.name for row in rows if not row.cameras]
     if blind and any(kind in CAMERA_KINDS for kind in kinds):
@@ -474,7 +479,7 @@ def evaluate_kinds(
                 "batch_size": n_envs,
                 "noise_reference": _noise_record(reference, rows),
                 "token_keys": list(env_token_keys(env_cfg)),
-                "noise_seeding": SEEDING,
+                "noise_seeding": DISTURBANCE_SEEDING if kind in DISTURBANCE_KINDS else SEEDING,
                 "noise_salt": NOISE_SALT,
                 "arm_seeding": ARM_SEEDING,
                 "command": command,

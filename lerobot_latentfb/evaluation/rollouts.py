@@ -99,10 +99,11 @@ def play(
     """
     env_pre, env_post = with_noise(*env_processors, obs_noise, action_noise)
     preprocessor, postprocessor = processors
+    episode_length = int(vec_env.call("_max_episode_steps")[0])  # rollout()'s step limit: action_drift's T
     with torch.no_grad(), autocast_for(config):
         for seeds, n_real in batches:
             obs_noise.reseed(seeds)
-            action_noise.reseed(seeds)
+            action_noise.reseed(seeds, episode_length)
             callback = recorder() if recorder is not None else None
             extra = {"predicted_latents_callback": callback, "return_observations": True} if callback else {}
             with redirect_stderr(io.StringIO()):

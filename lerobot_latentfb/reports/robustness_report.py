@@ -28,6 +28,8 @@ AXES = {
     "delay": ("k", "observation delay k (steps)"),
     "dropout": ("p", "dropout probability p (per step and dimension)"),
     "action_delay": ("k", "action delay k (steps)"),
+    "action_bias": ("σ", "action offset σ (std = σ × the actions' std, one per episode)"),
+    "action_drift": ("σ", "action drift σ (random walk, std σ × the actions' std at the episode's end)"),
     **{
         kind: ("s", f"{kind.removeprefix('camera_')} severity s (imagecorruptions; 0 = clean)") for kind in CAMERA_KINDS
     },

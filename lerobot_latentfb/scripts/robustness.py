@@ -8,10 +8,11 @@
 Any LeRobot policy types side by side (`--policy_paths='[<act ckpt>,<diffusion ckpt>,<latentfb ckpt>]'`): every
 policy runs the same episode seeds and the same noise draws. Writes robustness.json, robustness.md and
 robustness.png into --output_dir. `--noise_kind` picks the perturbation (gauss, bias, hold, delay, dropout,
-action_delay: `evaluation.noise`); without --noise_scales a kind sweeps its own default grid (`SEVERITY_GRIDS`),
-so its AUC is defined. A comma-separated list (`--noise_kind=gauss,hold,delay`) runs one sweep per kind on the same
-episode seeds: each kind's usual report goes into `<output_dir>/<kind>/`, and `<output_dir>`'s robustness.json
-holds every sweep under `kinds[kind]` (robustness.md: AUC per policy and kind, then the paired report across kinds).
+action_delay, action_bias, action_drift: `evaluation.noise`); without --noise_scales a kind sweeps its own default
+grid (`SEVERITY_GRIDS`), so its AUC is defined. A comma-separated list (`--noise_kind=gauss,hold,delay`) runs one
+sweep per kind on the same episode seeds: each kind's usual report goes into `<output_dir>/<kind>/`, and
+`<output_dir>`'s robustness.json holds every sweep under `kinds[kind]` (robustness.md: AUC per policy and kind, then
+the paired report across kinds).
 `--policy_arms='[a,a,b,b]'` names each path's arm: an arm's policies are its training seeds, and the report
 compares the arms at the training-seed level (`reports.robustness_report.arm_comparison`).
 """
@@ -37,7 +38,7 @@ class RobustnessConfig(RolloutFlags):
     env: EnvConfig  # any LeRobot env type: --env.type=fetch_push | pusht | metaworld ...
     noise_scales: list[float] | None = None  # every kind's severities (σ × std, p or steps); default: kind's grid
     plant_noise_scale: float = 0.0  # σ of noise on the executed action (× action std), at every scale
-    noise_kind: str = "gauss"  # gauss | bias | hold | delay | dropout | action_delay, or a list: gauss,hold
+    noise_kind: str = "gauss"  # gauss | bias | hold | delay | dropout | action_* (`evaluation.noise`), or a list
     # pretrained_model folder or LeRobotDataset root whose std defines everyone's noise (default: 1st policy)
     reference_stats: str | None = None
     include_expert: bool = False  # add the env's scripted expert as row "expert", under the same noise

@@ -40,7 +40,7 @@ class SelectConfig(RolloutFlags):
 
     env: EnvConfig  # any LeRobot env type: --env.type=fetch_push | pusht | metaworld ...
     noise_scales: list[float] | None = None  # the severities the AUC is taken over (default: the kind's grid)
-    noise_kind: str = "gauss"  # gauss | bias | hold | delay | dropout | action_delay (`evaluation.noise`)
+    noise_kind: str = "gauss"  # gauss | bias | ... | action_bias | action_drift (`evaluation.noise`)
     # pretrained_model folder or LeRobotDataset root whose std defines the noise (default: the first checkpoint)
     reference_stats: str | None = None
     seed: int = 100_000  # the tuning episodes seed, seed + 1, ...: apart from lerobot-eval's default (1000)
