@@ -5,6 +5,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -12,6 +13,7 @@ from lerobot_latentfb.benchmarks import fetchpush as bench
 from lerobot_latentfb.benchmarks import study
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.loading import load_policy
+from lerobot_latentfb.evaluation.paired import compare
 from lerobot_latentfb.reports.fetchpush_report import sample_sd_tables, write_results
 from lerobot_latentfb.training import Plateau
 
@@ -101,6 +103,11 @@ def test_the_headline_compares_every_head_at_its_defaults_at_the_seed_level(tmp_
     section = md.split("## Every head at its shipped defaults, 2 training seeds each")[1].split("## Targets")[0]
     assert all(f"| {label} | 2 |" in section for label in ("LatentFB(20)", "MDN+FB(20)", "BC"))
     assert "| MDN(20) | 2 |" in section and "reference" in section
+    # LatentFB's collapse count out of its 2 seeds, as compare counts them
+    seeds = np.asarray([result["runs"][f"latentfb_C20_f100_s{s}"]["episode_success"] for s in (0, 1)], float)
+    c = compare({"LatentFB(20)": seeds}, result["noise_scales"], "LatentFB(20)")
+    k = c["arms"]["LatentFB(20)"]["collapse"]["collapsed"]
+    assert f" {k} of 2 [" in section.split("| LatentFB(20) | 2 |")[1].split("\n")[0]
     assert "- LatentFB(20) training-seed SD of the AUC ≤ 3 points: " in md and "- moonshot: LatentFB(20) AUC" in md
     assert "AUC LatentFB(20) − MDN+FB(20) ≥ +0 points" in md and "AUC LatentFB(20) − MDN(20) ≥ +5 points" in md
     assert md.split("## Targets")[1].count("none: a model stopped at the step cap") == 3  # the tiny cap stops all

@@ -12,6 +12,8 @@ from lerobot_latentfb.evaluation.paired import (
     NO_INTERVAL,
     auc_of_curves,
     auc_weights,
+    clopper_pearson,
+    collapse_summary,
     compare,
     crossed_interval,
     detectable_difference,
@@ -357,3 +359,47 @@ def test_sd_interval_covers_the_true_sd_of_normal_draws_at_four_seeds():
     low, high = sd_interval([0.1, 0.2, 0.3, 0.4])
     assert high / low > 5 and low < np.std([0.1, 0.2, 0.3, 0.4], ddof=1) < high
     assert sd_interval([0.5]) == (None, None)
+
+
+# a bimodal arm: its collapse count with the exact interval of the rate, and the other seeds' mean
+
+
+@pytest.mark.parametrize("k,n", [(0, 8), (1, 8), (2, 8), (8, 8), (3, 14), (0, 16), (5, 5)])
+def test_clopper_pearson_matches_scipy_exact_interval(k, n):
+    from scipy.stats import binomtest
+
+    ci = binomtest(k, n).proportion_ci(confidence_level=0.95, method="exact")
+    assert clopper_pearson(k, n) == pytest.approx((ci.low, ci.high), abs=1e-12)
+
+
+def test_zero_collapsed_of_sixteen_bounds_the_rate_at_seventeen_percent():
+    """The issue's "0 in 16 bounds the collapse rate at 17%": the one-sided 95% upper bound (the two-sided
+    interval at alpha = 0.1) is 1 − 0.05^(1/16) ≈ 17.1%."""
+    assert clopper_pearson(0, 16, alpha=0.1)[1] == pytest.approx(1 - 0.05 ** (1 / 16), rel=1e-9)
+    assert clopper_pearson(0, 16, alpha=0.1)[1] == pytest.approx(0.171, abs=5e-4)
+
+
+def test_collapse_summary_splits_an_arm_into_its_two_groups():
+    success0 = [1.0, 0.95, 0.6, 0.99, 0.92]
+    auc = [0.85, 0.58, 0.3, 0.9, 0.8]  # seed 1: success fine but AUC below 60; seed 2: both below
+    s = collapse_summary(success0, auc)
+    assert (s["n_seeds"], s["collapsed"], s["collapsed_seeds"]) == (5, 2, [1, 2])
+    assert s["good_seed_auc"] == pytest.approx((0.85 + 0.9 + 0.8) / 3)
+    assert (s["rate_low"], s["rate_high"]) == clopper_pearson(2, 5)
+    assert collapse_summary([0.5], [0.2])["good_seed_auc"] is None
+    with pytest.raises(LatentFBError, match="success0, auc"):
+        collapse_summary([1.0, 1.0], [0.9])
+    with pytest.raises(LatentFBError, match="k, n"):
+        clopper_pearson(3, 2)
+
+
+def test_compare_reports_each_trained_arm_collapse_count():
+    rng = np.random.default_rng(0)
+    good = (rng.random((3, 3, 50)) < 0.95).astype(float)
+    arm = good.copy()
+    arm[1] = 0.0  # one collapsed seed
+    c = compare({"a": arm, "b": good, "expert": good[:1]}, [0.0, 0.1, 0.2], reference="b", fixed=["expert"])
+    assert c["arms"]["a"]["collapse"]["collapsed_seeds"] == [1]
+    assert c["arms"]["b"]["collapse"]["collapsed"] == 0 and c["arms"]["expert"]["collapse"] is None
+    assert compare({"a": arm, "b": good}, [0.1, 0.2, 0.3], reference="b")["arms"]["a"]["collapse"] is None  # no σ=0
+    json.dumps(c)

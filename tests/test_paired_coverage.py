@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.stats import norm
 
-from lerobot_latentfb.evaluation.paired import auc_weights, crossed_interval
+from lerobot_latentfb.evaluation.paired import auc_weights, clopper_pearson, crossed_interval
 
 SCALES = [0.0, 0.1, 0.2, 0.5, 1.0]
 N_STUDIES, N_EPISODES = 1000, 100
@@ -22,19 +22,20 @@ ARM_A, ARM_B = (1.5, 1.0), (1.2, 1.5)  # (μ, κ): B starts lower and degrades f
 DESIGNS = [(0.5, 1.0, 0.5), (0.3, 0.5, 1.2), (0.0, 1.5, 0.0)]
 
 
-def true_auc(arm: tuple[float, float], sd_seed: float, sd_episode: float) -> float:
+def true_auc(arm: tuple[float, float], sd_seed: float, sd_episode: float, scales: list[float] = SCALES) -> float:
     mu, kappa = arm
-    curve = norm.cdf((mu - kappa * np.asarray(SCALES)) / np.sqrt(1 + sd_seed**2 + sd_episode**2))
-    return float(curve @ auc_weights(SCALES))
+    curve = norm.cdf((mu - kappa * np.asarray(scales)) / np.sqrt(1 + sd_seed**2 + sd_episode**2))
+    return float(curve @ auc_weights(scales))
 
 
-def draw_arm(rng: np.random.Generator, arm: tuple[float, float], sd_seed: float, u: np.ndarray, n_seeds: int):
+def draw_arm(rng: np.random.Generator, arm: tuple[float, float], sd_seed: float, u: np.ndarray, n_seeds: int,
+             scales: list[float] = SCALES) -> np.ndarray:  # fmt: skip
     """(T, E) per-episode AUCs of one arm: its success over the σ grid on each shared episode, trapezoid-weighted."""
     mu, kappa = arm
     a = rng.normal(0.0, sd_seed, n_seeds)
-    linear = mu - kappa * np.asarray(SCALES)[None, :, None] + a[:, None, None] + u[None, None, :]
-    success = (rng.random((n_seeds, len(SCALES), u.size)) < norm.cdf(linear)).astype(float)
-    return np.einsum("tse,s->te", success, auc_weights(SCALES))
+    linear = mu - kappa * np.asarray(scales)[None, :, None] + a[:, None, None] + u[None, None, :]
+    success = (rng.random((n_seeds, len(scales), u.size)) < norm.cdf(linear)).astype(float)
+    return np.einsum("tse,s->te", success, auc_weights(scales))
 
 
 def old_hierarchical_bootstrap(rng: np.random.Generator, a: np.ndarray, b: np.ndarray, n_boot: int = 400):
@@ -91,3 +92,37 @@ def test_an_arm_mean_needs_the_episode_term():
         covered_seeds_only += abs(per_seed.mean() - truth) <= half
     assert covered / N_STUDIES >= 0.93
     assert covered_seeds_only / N_STUDIES < 0.6
+
+
+# A bimodal arm: a quarter of its training seeds collapse (LatentFB on FetchPush). Measured here at T = 8 over 3 × 1000
+# studies on the benchmark's σ grid: the mean ± t interval covers the arm's true mean in about 89% of them (0.880,
+# 0.898, 0.896 by generator seed; 0.93 at T = 16): every study that drew no collapsed seed (0.75⁸ ≈ 10%) misses. So
+# the reports give the collapse count with its exact interval (`collapse_summary`) beside the mean.
+GRID = [0.0, 0.1, 0.2, 0.3]
+GOOD, COLLAPSED = (1.5, 1.0), (-1.5, 1.0)  # (μ, κ): true AUCs ≈ 0.88 and 0.08 at sd_seed 0.3, sd_episode 0.5
+
+
+def test_the_exact_interval_covers_any_collapse_rate():
+    from scipy.stats import binom
+
+    for n in (8, 16):
+        bounds = [clopper_pearson(k, n) for k in range(n + 1)]
+        for rate in (0.02, 0.1, 0.2, 0.25, 0.5):
+            covered = sum(binom.pmf(k, n, rate) for k, (low, high) in enumerate(bounds) if low <= rate <= high)
+            assert covered >= 0.95, f"n={n}, rate={rate}: {covered:.4f}"
+
+
+def test_a_quarter_collapsed_arm_is_undercovered_by_the_mean_interval():
+    sd_seed, sd_episode, n_seeds = 0.3, 0.5, 8
+    truth = 0.75 * true_auc(GOOD, sd_seed, sd_episode, GRID) + 0.25 * true_auc(COLLAPSED, sd_seed, sd_episode, GRID)
+    found = []
+    for generator_seed in (1, 2, 3):
+        rng, covered = np.random.default_rng(generator_seed), 0
+        for _ in range(N_STUDIES):
+            u = rng.normal(0.0, sd_episode, N_EPISODES)
+            arms = [COLLAPSED if c else GOOD for c in rng.random(n_seeds) < 0.25]
+            y = np.concatenate([draw_arm(rng, arm, sd_seed, u, 1, GRID) for arm in arms])
+            d = crossed_interval(y)
+            covered += d["low"] <= truth <= d["high"]
+        found.append(covered / N_STUDIES)
+    assert all(0.85 <= c < 0.93 for c in found), f"coverage under a 25% collapse mixture at T=8: {found}"

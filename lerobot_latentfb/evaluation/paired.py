@@ -215,6 +215,49 @@ def crossed_interval(
     return {"mean": mean, "low": low, "high": high, "se": se, "df": float(df)}
 
 
+# A collapsed training seed (issue "No collapsed seed"): success at σ = 0 below 90% or a robustness AUC below 60%.
+COLLAPSE_SUCCESS0, COLLAPSE_AUC = 0.9, 0.6
+
+
+def clopper_pearson(k: int, n: int, alpha: float = 0.05) -> tuple[float, float]:
+    """The exact (Clopper–Pearson) 1 − α interval of a binomial proportion from k of n: the α/2 quantile of
+    Beta(k, n − k + 1) and the 1 − α/2 quantile of Beta(k + 1, n − k), 0 at k = 0 and 1 at k = n. It covers the
+    true proportion with probability ≥ 1 − α for every proportion and n (conservative: the binomial is discrete)."""
+    from scipy.stats import beta  # as t_quantile
+
+    if isinstance(k, bool) or isinstance(n, bool) or not 0 <= k <= n or n < 1:
+        raise LatentFBError("k, n", "counts with 0 ≤ k ≤ n and n ≥ 1", f"k={k!r}, n={n!r}", "pass k of n trials")
+    low = 0.0 if k == 0 else float(beta.ppf(alpha / 2, k, n - k + 1))
+    high = 1.0 if k == n else float(beta.ppf(1 - alpha / 2, k + 1, n - k))
+    return low, high
+
+
+def collapse_summary(success0: Sequence[float], auc: Sequence[float], alpha: float = 0.05) -> dict:
+    """An arm's training seeds as the two groups a bimodal arm holds: how many collapsed (`COLLAPSE_SUCCESS0`,
+    `COLLAPSE_AUC`), with the Clopper–Pearson interval of the collapse rate, and the mean AUC of the others.
+
+    `success0` and `auc` are per training seed (fractions). A mean ± t interval over such seeds says little: it is
+    centred between the two groups, where no seed lies, and covers less than its level (tests/test_paired_coverage).
+
+    Returns {n_seeds, collapsed, collapsed_seeds (indices), rate_low, rate_high, good_seed_auc (None if none)}.
+    """
+    s0, a = np.asarray(success0, dtype=np.float64), np.asarray(auc, dtype=np.float64)
+    if s0.shape != a.shape or s0.ndim != 1 or s0.size == 0:
+        raise LatentFBError("success0, auc", "one value per training seed each (equal, non-empty 1-D)",
+                            f"shapes {s0.shape} and {a.shape}", "pass per-seed success at σ=0 and AUC")  # fmt: skip
+    collapsed = (s0 < COLLAPSE_SUCCESS0) | (a < COLLAPSE_AUC)
+    low, high = clopper_pearson(int(collapsed.sum()), s0.size, alpha)
+    good = a[~collapsed]
+    return {
+        "n_seeds": int(s0.size),
+        "collapsed": int(collapsed.sum()),
+        "collapsed_seeds": np.flatnonzero(collapsed).tolist(),
+        "rate_low": low,
+        "rate_high": high,
+        "good_seed_auc": float(good.mean()) if good.size else None,
+    }
+
+
 def detectable_difference(se: float | None, df: float | None, alpha: float = 0.05, power: float = 0.8) -> float | None:
     """The smallest true difference this design detects (interval excluding 0) with probability `power`:
     (t_{df, 1−α/2} + t_{df, power}) · SE, with the SE and df of the seed-level interval (`crossed_interval`).
@@ -333,7 +376,7 @@ def compare(
 
     Returns keys reference, scales, alpha, power, n_episodes, interval,
         "arms": {name: {n_training_seeds, fixed, rows: [{scale, mean, low, high}, ...],
-                        auc: {mean, low, high, seed_sd}}},
+                        auc: {mean, low, high, seed_sd}, collapse: `collapse_summary` (None for a fixed arm)}},
         "comparisons": {name ≠ reference: {
             n_seed_pairs,
             auc: {difference, low, high, se, df, detectable, verdict},
@@ -382,6 +425,10 @@ def compare(
                 "high": auc["high"],
                 "seed_sd": float(per_seed_auc.std(ddof=1)) if per_seed_auc.size > 1 else None,
             },
+            # per-seed success at σ = 0 and AUC; none for a fixed arm, or a grid without σ = 0
+            "collapse": None
+            if name in fixed or x_scales[0] != 0
+            else collapse_summary(x[:, 0].mean(axis=1), per_seed_auc, alpha),
         }
     ref = checked[reference]
     for name, x in checked.items():

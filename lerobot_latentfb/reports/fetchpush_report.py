@@ -108,6 +108,13 @@ def targets(result: dict[str, Any]) -> list[str]:
     return lines
 
 
+COLLAPSE_NOTE = (
+    "Collapsed: a training seed with success at σ=0 below 90% or AUC below 60% (`paired.collapse_summary`), with "
+    "the exact (Clopper–Pearson) 95% interval of the collapse rate; 'AUC of the other seeds' is their mean. A mean "
+    "over seeds of which some collapsed lies between the two groups, where no seed lies."
+)
+
+
 def paired_lines(result: dict[str, Any], heads: dict[str, str], reference: str) -> list[str]:
     """Success at σ=0 and AUC with 95% seed-level intervals per model, and each model's paired AUC difference to
     `reference` with its interval, the difference the design detects, and the verdict. A comparison with a model
@@ -123,20 +130,32 @@ def paired_lines(result: dict[str, Any], heads: dict[str, str], reference: str) 
         arms["scripted expert"] = np.asarray([result["expert"]["episode_success"]], float)
         fixed.append("scripted expert")  # not trained: no training-seed variance
     c = compare(arms, result["noise_scales"], reference=reference, fixed=fixed)
-    lines = ["| model | training seeds | success σ=0 [95% CI] | AUC [95% CI] | AUC seed SD | ΔAUC vs " + reference +
-             " [95% CI] | detectable | verdict |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = ["| model | training seeds | success σ=0 [95% CI] | AUC [95% CI] | AUC seed SD | collapsed (σ=0 < 90% "
+             "or AUC < 60) [95% CI of the rate] | AUC of the other seeds | ΔAUC vs " + reference + " [95% CI] | "
+             "detectable | verdict |", "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for label, arm in c["arms"].items():
         s0, auc = arm["rows"][0], arm["auc"]
         d = c["comparisons"].get(label)
         sd = "—" if auc["seed_sd"] is None else f"{100 * auc['seed_sd']:.1f}"
-        cells = [interval(s0["mean"], s0["low"], s0["high"]), interval(auc["mean"], auc["low"], auc["high"]), sd]
+        cells = [interval(s0["mean"], s0["low"], s0["high"]), interval(auc["mean"], auc["low"], auc["high"]), sd,
+                 *collapse_cells(arm["collapse"])]  # fmt: skip
         if d:
             is_capped = bool({label, reference} & capped)
             cells += [difference(d["auc"]), detectable(d["auc"]), verdict_of(d["auc"], is_capped)]
         else:
             cells += ["—", "—", "reference"]
         lines.append(f"| {label} | {arm['n_training_seeds']} | " + " | ".join(cells) + " |")
-    return [*lines, "", NOTE, ""]
+    return [*lines, "", NOTE, COLLAPSE_NOTE, ""]
+
+
+def collapse_cells(collapse: dict[str, Any] | None) -> list[str]:
+    """`k of n [low, high]` (the Clopper–Pearson interval of the collapse rate, in %) and the other seeds' mean AUC:
+    a bimodal arm as its two groups (`paired.collapse_summary`); dashes for the scripted expert."""
+    if collapse is None:
+        return ["—", "—"]
+    good = collapse["good_seed_auc"]
+    return [f"{collapse['collapsed']} of {collapse['n_seeds']} [{100 * collapse['rate_low']:.0f}, "
+            f"{100 * collapse['rate_high']:.0f}]", "—" if good is None else f"{100 * good:.1f}"]  # fmt: skip
 
 
 def failure_lines(result: dict[str, Any]) -> list[str]:
@@ -166,23 +185,30 @@ def held_out_lines(result: dict[str, Any]) -> list[str]:
 
 
 def plot_curves(result: dict[str, Any], rows: dict[str, str], path: Path, title: str) -> None:
-    """Mean success vs noise scale (mean over training seeds) with the pooled Wilson band of seed 0."""
+    """Per arm: the mean success over its training seeds vs σ, its seed-level 95% band (`paired.compare`, where the
+    runs kept their per-episode outcomes and there are ≥ 2 seeds) and each seed as a thin line, so a collapsed seed
+    shows as what it is rather than as a dip of the mean."""
     scales = result["noise_scales"]
     fig, ax = plt.subplots(figsize=(6, 4))
     for label, run_prefix in rows.items():
         runs = [r for name, r in result["runs"].items() if name.startswith(run_prefix)]
         if not runs:
             continue
-        mean = [sum(r["success"][i] for r in runs) / len(runs) for i in range(len(scales))]
-        (line,) = ax.plot(scales, [100 * m for m in mean], marker="o", label=label)
-        ax.fill_between(scales, [100 * v for v in runs[0]["ci_low"]], [100 * v for v in runs[0]["ci_high"]],
-                        color=line.get_color(), alpha=0.15)  # fmt: skip
+        per_seed = 100 * np.asarray([r["success"] for r in runs], float)
+        (line,) = ax.plot(scales, per_seed.mean(axis=0), marker="o", label=f"{label} ({len(runs)} seeds)")
+        for curve in per_seed:
+            ax.plot(scales, curve, color=line.get_color(), lw=0.7, alpha=0.35)
+        if len(runs) > 1 and all("episode_success" in r for r in runs):
+            arm = np.asarray([r["episode_success"] for r in runs], float)
+            band = compare({label: arm}, scales, reference=label)["arms"][label]["rows"]
+            ax.fill_between(scales, [100 * r["low"] for r in band], [100 * r["high"] for r in band],
+                            color=line.get_color(), alpha=0.15)  # fmt: skip
     if result.get("expert"):
         ax.plot(scales, [100 * v for v in result["expert"]["success"]], "k--", marker="o", label="scripted expert")
     ax.set(xlabel="observation noise scale σ (× training-data std)", ylabel="success rate (%)", title=title)
     ax.set_ylim(0, 100)
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8, title="mean, seed-level 95% band; thin: each seed", title_fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
