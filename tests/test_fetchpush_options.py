@@ -118,11 +118,23 @@ def test_tiny_ema_preset_decides_on_tuning_seeds_and_episodes(tmp_path, capsys):
     # each budget twin is compared with its arm's 1-episode twin, on the same models and episodes
     assert "- LatentFB+closed-loop@2 − LatentFB+closed-loop: AUC" in md
     assert result["seeds_done"] == [10, 11] and "partial run" not in md
+    # the collapse diagnostic read every model and each of its snapshots, and its section reports it per model
+    assert sorted(result["collapse_diagnostic"]) == sorted(result["training"])
+    for diagnosis in result["collapse_diagnostic"].values():
+        assert sorted(diagnosis["snapshots"]) == ["10", "5"] and list(diagnosis["final"]["probe"]) == [
+            "-0.03",
+            "+0.00",
+            "+0.03",
+        ]
+    assert "## Collapse diagnostic (no rollouts; at the mean latent)" in md
+    section = md.split("## Collapse diagnostic")[1].split("\n## ")[0]
+    assert section.count("| latentfb_dart_") == 4 and "separates them (AUROC" in section
+    assert (out / "collapse_snapshots.png").is_file()
     # what the run leaves after its first chunk when seeds go one a chunk: seed 10 alone, marked partial
     for kind in result["outcomes"].values():
         for name, per_seed in kind.items():
             kind[name] = {s: v for s, v in per_seed.items() if s == "10" or name == EXPERT}
-    for key in ("training", "models"):
+    for key in ("training", "models", "collapse_diagnostic"):
         result[key] = {m: t for m, t in result[key].items() if m.endswith("_s10")}
     result["selection"] = {k: v for k, v in result["selection"].items() if k.endswith("_s10")}
     (tmp_path / "cut").mkdir()

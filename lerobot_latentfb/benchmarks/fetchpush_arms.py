@@ -133,12 +133,17 @@ def train_job(model: Model, protocol: Protocol, data_root: Path, n_episodes: int
               snapshot_every: int = 0) -> TrainJob:  # fmt: skip
     """One model to its held-out plateau: the first `fraction` of the episodes before the held-out last ones
     (`snapshot_every` > 0: its weights saved every that many steps too, `TrainJob.snapshot_every`)."""
-    n_val = max(1, round(protocol.val_fraction * n_episodes))
-    n_train = max(1, round(model.fraction * (n_episodes - n_val)))
+    val_episodes = held_out_episodes(protocol, n_episodes)
+    n_train = max(1, round(model.fraction * (n_episodes - len(val_episodes))))
     return TrainJob(model.head, settings_for(model), REPO_ID, data_root, out, model.seed, protocol.batch_size,
-                    episodes=list(range(n_train)), plateau=protocol.plateau,
-                    val_episodes=list(range(n_episodes - n_val, n_episodes)),
+                    episodes=list(range(n_train)), plateau=protocol.plateau, val_episodes=val_episodes,
                     snapshot_every=snapshot_every)  # fmt: skip
+
+
+def held_out_episodes(protocol: Protocol, n_episodes: int) -> list[int]:
+    """The last `val_fraction` of a dataset's episodes (at least one): the held-out demos the plateau reads."""
+    n_val = max(1, round(protocol.val_fraction * n_episodes))
+    return list(range(n_episodes - n_val, n_episodes))
 
 
 def train_models(models: list[Model], protocol: Protocol, data: dict[str, tuple[Path, int]], root: Path,

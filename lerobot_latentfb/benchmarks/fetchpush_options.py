@@ -23,17 +23,20 @@ from typing import Any
 
 from lerobot_latentfb.benchmarks.core import EVAL_SEED, SELECTION_SEED, TUNING_SEED, save
 from lerobot_latentfb.benchmarks.fetchpush_arms import (
+    REPO_ID,
     Arm,
+    Model,
     Protocol,
     collect_both,
     eval_cache,
     evaluate_all,
+    held_out_episodes,
     open_cache,
     shipped,
     sweep_runs,
     train_models,
 )  # fmt: skip
-from lerobot_latentfb.benchmarks.jobs import closed_loop_selection, run_jobs, training_summary
+from lerobot_latentfb.benchmarks.jobs import closed_loop_selection, collapse_diagnostic, run_jobs, training_summary
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.envs.fetch_push import FetchPushEnvConfig
 from lerobot_latentfb.provenance import provenance, started
@@ -66,6 +69,8 @@ class OptionsPreset:
     batch_size: int = 256
     seeds_per_chunk: int = 2  # training seeds trained, then evaluated, together
     workers: int = 2
+    # the collapse diagnostic (`evaluation.collapse`: no rollouts) of every model and of each snapshot it saved
+    diagnose: bool = False
 
     @property
     def protocol(self) -> Protocol:
@@ -180,11 +185,16 @@ PRESETS = {
     # 16 seeds (10 … 25): both runs' shipped models, so the SD target is read on more than 8 seeds.
     "selection_budget": replace(RELIABILITY, seeds=tuple(range(10, 26)), arms={"LatentFB": {}},
                                 more_selection_episodes=(30,)),
+    # The collapse diagnostic's models (issue "No collapsed seed", item 1): the shipped LatentFB on 16 training seeds
+    # no run has used (26 … 41), with snapshots, on the reliability design (its own --work_dir). At a collapse rate of
+    # about 1 in 4, 16 seeds hold 3 or more collapsed ones with probability ≈ 0.8. It decides nothing: the fix's
+    # confirmation needs seeds no diagnostic has read either.
+    "collapse": replace(RELIABILITY, seeds=tuple(range(26, 42)), arms={"LatentFB": {}}, diagnose=True),
     "ema_tiny": OptionsPreset(8, TINY_PLATEAU, (10, 11), {"gauss": (0.0, 0.3)}, 2, n_skills=4, val_fraction=0.25,
                               batch_size=32, workers=1, arms={"LatentFB": {}, "LatentFB-EMA": {"ema_decay": 0.9},
                                                               "LatentFB-meanz": {"sample_latent": False}},
                               episode_seed=TUNING_SEED, snapshot_every=5, selection_episodes=1,
-                              more_selection_episodes=(2,)),
+                              more_selection_episodes=(2,), diagnose=True),
 }  # fmt: skip
 
 
@@ -269,6 +279,7 @@ def run_options(preset_name: str, output_dir: Path, work_dir: Path, command: str
     episode_seeds: dict[str, list[int]] = {}
     chunks = [preset.seeds[i : i + preset.seeds_per_chunk] for i in range(0, len(preset.seeds), preset.seeds_per_chunk)]
     selection: dict[str, dict[str, Any]] = {}  # `selection_name` (arm, seed) → its closed-loop selection
+    diagnostic: dict[str, dict[str, Any]] = {}  # model name → `jobs.collapse_diagnostic`
     done: list[int] = []
     for chunk in chunks:
         # once each: an arm that differs in execution only shares its model with the arm it varies
@@ -290,6 +301,8 @@ def run_options(preset_name: str, output_dir: Path, work_dir: Path, command: str
                         k: policy[k] for k in ("success", "auc", "episode_success")
                     }
                     episode_seeds.setdefault(kind, result["episode_seeds"])
+        if preset.diagnose:
+            diagnostic.update(diagnose_models(models, preset, data, root, launcher))
         done += list(chunk)
         trained = model_arms(named, done)
         result = {
@@ -302,6 +315,7 @@ def run_options(preset_name: str, output_dir: Path, work_dir: Path, command: str
             "training": {model: training_summary(root / "train" / model) for model in trained},
             "models": trained,
             "selection_seed": SELECTION_SEED, "selection": selection,
+            **({"collapse_diagnostic": diagnostic} if preset.diagnose else {}),
         }  # fmt: skip
         # after every chunk, as peers does: a run cut short (or still running) leaves the report of its complete
         # seeds, which says it is partial and decides nothing; the last one is the command's to write (write_report)
@@ -309,6 +323,16 @@ def run_options(preset_name: str, output_dir: Path, work_dir: Path, command: str
         if done != list(preset.seeds):
             write_options_report(result, output_dir)
     return result
+
+
+def diagnose_models(models: list[Model], preset: OptionsPreset, data: dict[str, tuple[Path, int]], root: Path,
+                    launcher: str) -> dict[str, dict[str, Any]]:  # fmt: skip
+    """Per model name, the collapse diagnostic of it and its snapshots on the held-out episodes of its training data
+    (those its plateau read), cached under `root/diagnostic`."""
+    jobs = [(root / "train" / m.name, REPO_ID, data[m.data][0], held_out_episodes(preset.protocol, data[m.data][1]),
+             root / "diagnostic" / f"{m.name}.json") for m in models]  # fmt: skip
+    found = run_jobs(collapse_diagnostic, jobs, preset.workers, launcher, "collapse diagnostic")
+    return {m.name: d for m, d in zip(models, found, strict=True)}
 
 
 def labels(named: dict[str, Arm], preset: OptionsPreset) -> dict[str, str]:

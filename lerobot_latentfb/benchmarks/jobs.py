@@ -30,16 +30,19 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.envs.configs import EnvConfig
 from lerobot.policies.factory import make_policy_config
+from lerobot.utils.constants import OBS_STATE
 from tqdm import tqdm
 
 from lerobot_latentfb.configuration_latentfb import PRE_FIELD_VALUES, LatentFBConfig
 from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.action_error import action_error_sources
+from lerobot_latentfb.evaluation.collapse import ExpertFrames, diagnose
 from lerobot_latentfb.evaluation.latents import encode_episodes
 from lerobot_latentfb.evaluation.loading import load_policy
 from lerobot_latentfb.evaluation.robustness import evaluate_robustness
 from lerobot_latentfb.evaluation.selection import best, run_checkpoints
+from lerobot_latentfb.frames import numpy_columns
 from lerobot_latentfb.reports.skill_report import skill_summary
 from lerobot_latentfb.training import Plateau, train_in_memory
 
@@ -306,6 +309,22 @@ def held_out_action_error(ckpt: Path, repo_id: str, val_root: Path, episodes: li
     (its `episodes`; None: all)."""
     loaded = load_policy("model", ckpt, None, "cpu")
     return action_error_sources(loaded, LeRobotDataset(repo_id, root=val_root, episodes=episodes))
+
+
+def collapse_diagnostic(run_dir: Path, repo_id: str, data_root: Path, episodes: list[int], out: Path) -> dict[str, Any]:
+    """The collapse signals (`evaluation.collapse.diagnose`, no rollouts) of a finished run's final model and of
+    every snapshot it saved, on the held-out `episodes` of `data_root`; cached in `out` (a JSON file)."""
+    if out.is_file():
+        return json.loads(out.read_text())
+    states = numpy_columns(LeRobotDataset(repo_id, root=data_root, episodes=episodes), [OBS_STATE])[OBS_STATE]
+    frames = ExpertFrames.of(states)
+    diagnosed = {"final": diagnose(load_policy("model", run_dir / "pretrained_model", None, "cpu"), frames)}
+    if (run_dir / "snapshots").is_dir():
+        diagnosed["snapshots"] = {str(step): diagnose(load_policy("model", path, None, "cpu"), frames)
+                                  for step, path in run_checkpoints(run_dir, "run_dir")}  # fmt: skip
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(diagnosed, indent=1))
+    return diagnosed
 
 
 def skill_table(ckpt: Path, repo_id: str, val_root: Path) -> dict[str, Any]:

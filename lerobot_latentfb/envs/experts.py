@@ -28,6 +28,7 @@ from lerobot_latentfb.errors import LatentFBError
 Expert = Callable[[np.ndarray], np.ndarray]
 
 ACTION_SCALE = 0.05  # FetchPush moves the gripper target by 0.05 m per unit of action
+FETCH_PUSH_MODES = ("hold", "push", "approach")  # FetchPushExpert.mode: at the goal, pushing, getting behind the block
 
 
 @dataclass
@@ -56,12 +57,17 @@ class FetchPushExpert:
         action = self._move(join_split_state(obs) if self.state_split else obs)
         return np.append(action, np.float32(GRIPPER_CLOSED)) if self.use_gripper else action
 
-    def _move(self, obs: np.ndarray) -> np.ndarray:
+    def mode(self, obs: np.ndarray) -> str:
+        """The mode the expert acts in at `obs` (one of `FETCH_PUSH_MODES`): the branch `__call__` takes."""
+        return self._mode(join_split_state(obs) if self.state_split else obs)[0]
+
+    def _mode(self, obs: np.ndarray) -> tuple[str, np.ndarray, float, np.ndarray]:
+        """(mode, unit block→goal direction u, block–goal distance, the gripper's offset across the push line)."""
         grip, block, goal = obs[0:3], obs[3:6], obs[25:28]
         to_goal = goal[:2] - block[:2]
         dist = float(np.linalg.norm(to_goal))
         if dist < self.hold_radius:
-            return np.zeros(3, dtype=np.float32)
+            return "hold", np.zeros(2), dist, np.zeros(2)
         u = to_goal / dist
         rel = grip[:2] - block[:2]
         along = float(rel @ u)  # < 0: the gripper is behind the block
@@ -69,9 +75,15 @@ class FetchPushExpert:
         # Behind the block (but not touching its centre) on the line, at block height: push.
         on_line = np.linalg.norm(lateral) < self.line_tolerance and -2 * self.behind < along < -0.02
         at_height = abs(grip[2] - block[2]) < self.line_tolerance
-        if on_line and at_height:
-            return self._push(grip, block, u, dist, lateral)
-        return self._approach(grip, block, u)
+        return ("push" if on_line and at_height else "approach"), u, dist, lateral
+
+    def _move(self, obs: np.ndarray) -> np.ndarray:
+        mode, u, dist, lateral = self._mode(obs)
+        if mode == "hold":
+            return np.zeros(3, dtype=np.float32)
+        if mode == "push":
+            return self._push(obs[0:3], obs[3:6], u, dist, lateral)
+        return self._approach(obs[0:3], obs[3:6], u)
 
     def _push(self, grip: np.ndarray, block: np.ndarray, u: np.ndarray, dist: float, lateral: np.ndarray) -> np.ndarray:
         speed = min(self.push_gain * dist, self.max_push)

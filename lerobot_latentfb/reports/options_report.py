@@ -10,6 +10,7 @@ import numpy as np
 
 from lerobot_latentfb.evaluation.paired import auc_of_curves, compare, same_models_difference, sd_interval
 from lerobot_latentfb.provenance import header
+from lerobot_latentfb.reports.collapse_report import collapse_lines
 from lerobot_latentfb.reports.intervals import (
     CAPPED,
     NOTE,
@@ -358,6 +359,8 @@ def write_options_report(result: dict[str, Any], output_dir: Path) -> Path:
                                                           for r in rows), ""]  # fmt: skip
     if result.get("selection"):
         lines += [*selection_lines(result), *two_seed_lines(result, comps)]
+    if result.get("collapse_diagnostic"):
+        lines += collapse_lines(result, output_dir)
     lines += [NOTE, "", "![success vs σ per noise kind](results.png)"]
     plot(result, comps, output_dir / "results.png")
     if result.get("selection"):
