@@ -20,6 +20,10 @@ from lerobot_latentfb.heads import BCHead, SkillHead, SkillInference
 from lerobot_latentfb.model_card import model_card
 from lerobot_latentfb.processor_latentfb import check_stats
 
+# policy.switch_miss_warning: one reading every 50 training steps (a no-grad pass at μ(o): ~2% of a step), their
+# running mean over ~10 readings, and none before the 20th reading (1000 steps: the skills are still forming).
+SWITCH_CHECK_EVERY, SWITCH_MISS_DECAY, SWITCH_WARM_UP = 50, 0.9, 20
+
 
 class LatentFB(nn.Module):
     """Observation backbone + action head; the heads are in heads.py.
@@ -198,6 +202,8 @@ class LatentFBPolicy(PreTrainedPolicy):
         self._expected = {False: inputs, True: (*inputs, (ACTION, config.action_dim))}
         self.image_keys, self._image_shape = config.image_keys, config.image_shape
         self.training_forwards = 0  # training-mode forward calls: the step a non-finite loss names
+        self.switch_miss: float | None = None  # running mean of the switch miss share (`_read_switching`)
+        self._warned = False  # switch_miss_warning warns once per process
         self.reset()
 
     def get_optim_params(self) -> list[dict]:
@@ -341,12 +347,35 @@ class LatentFBPolicy(PreTrainedPolicy):
         valid = (self.model.window_valid(batch),) if self.config.controller == "pi" else ()
         per_sample, terms = self.model.head.loss(h, obs, batch[ACTION], *valid)
         info = {name: value.mean().item() for name, value in terms.items()}
+        if self.training and self.config.switch_miss_warning and self.training_forwards % SWITCH_CHECK_EVERY == 0:
+            self._read_switching(h, batch[ACTION], *valid)
+        if self.training and self.switch_miss is not None:  # every step: LeRobot's log line shows each step's info
+            info["switch_miss"] = self.switch_miss
         loss = per_sample.mean()
         if not math.isfinite(loss.item()):  # raised before backward and the optimizer step: weights stay finite
             self._non_finite_loss(batch, terms, per_sample)
         if reduction == "none":
             return per_sample, info
         return loss, info
+
+    @torch.no_grad()
+    def _read_switching(self, h: Tensor, action: Tensor, *valid: Tensor) -> None:
+        """The batch's share where p(δ|μ(o)) and q(δ|μ(o),u) pick different skills; updates its running mean and warns
+        once when that exceeds `switch_miss_warning` (config: why)."""
+        inference = self.model.head.infer(h.detach(), action, False, *valid)
+        miss = (inference.skill_prior.argmax(-1) != inference.skill_posterior.argmax(-1)).float().mean().item()
+        previous = self.switch_miss
+        self.switch_miss = miss if previous is None else SWITCH_MISS_DECAY * previous + (1 - SWITCH_MISS_DECAY) * miss
+        readings = self.training_forwards // SWITCH_CHECK_EVERY
+        if readings >= SWITCH_WARM_UP and self.switch_miss > self.config.switch_miss_warning and not self._warned:
+            self._warned = True
+            logging.warning(
+                f"policy.switch_miss_warning: the switcher p(δ|z) and the skill posterior q(δ|z,u) disagree on "
+                f"{100 * self.switch_miss:.0f}% of the training frames (running mean at step "
+                f"{self.training_forwards}), above {100 * self.config.switch_miss_warning:.0f}%: on FetchPush such "
+                "models are the ones that collapse in closed loop (benchmarks/fetchpush/collapse). Save checkpoints "
+                "(--save_freq) and select one in closed loop (latentfb-select), or train another seed"
+            )  # fmt: skip
 
     def _non_finite_loss(self, batch: dict[str, Tensor], terms: dict[str, Tensor], per_sample: Tensor):
         """Name what went non-finite: an input key, else the loss terms, the step and the batch rows."""

@@ -30,7 +30,7 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.envs.configs import EnvConfig
 from lerobot.policies.factory import make_policy_config
-from lerobot.utils.constants import OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_STATE
 from tqdm import tqdm
 
 from lerobot_latentfb.configuration_latentfb import PRE_FIELD_VALUES, LatentFBConfig
@@ -42,7 +42,7 @@ from lerobot_latentfb.evaluation.latents import encode_episodes
 from lerobot_latentfb.evaluation.loading import load_policy
 from lerobot_latentfb.evaluation.robustness import evaluate_robustness
 from lerobot_latentfb.evaluation.selection import best, run_checkpoints
-from lerobot_latentfb.frames import numpy_columns
+from lerobot_latentfb.frames import frame_order, numpy_columns
 from lerobot_latentfb.reports.skill_report import skill_summary
 from lerobot_latentfb.training import Plateau, train_in_memory
 
@@ -316,8 +316,10 @@ def collapse_diagnostic(run_dir: Path, repo_id: str, data_root: Path, episodes: 
     every snapshot it saved, on the held-out `episodes` of `data_root`; cached in `out` (a JSON file)."""
     if out.is_file():
         return json.loads(out.read_text())
-    states = numpy_columns(LeRobotDataset(repo_id, root=data_root, episodes=episodes), [OBS_STATE])[OBS_STATE]
-    frames = ExpertFrames.of(states)
+    dataset = LeRobotDataset(repo_id, root=data_root, episodes=episodes)
+    order, episode_index = frame_order(dataset)
+    columns = numpy_columns(dataset, [OBS_STATE, ACTION])
+    frames = ExpertFrames.of(columns[OBS_STATE][order], columns[ACTION][order], episode_index[order])
     diagnosed = {"final": diagnose(load_policy("model", run_dir / "pretrained_model", None, "cpu"), frames)}
     if (run_dir / "snapshots").is_dir():
         diagnosed["snapshots"] = {str(step): diagnose(load_policy("model", path, None, "cpu"), frames)

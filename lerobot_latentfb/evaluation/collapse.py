@@ -14,6 +14,11 @@ Two signals on held-out demo frames, each a function of one trained model:
   expert re-approaches (mode approach: it gets behind the block again, climbing over it where the block is in the
   way), the fraction where the switcher executes the push skill. (Where it holds, the block is at the goal.)
 
+Three more need no task knowledge, so a training run could log them (`switch_signals`): how often the switcher's
+argmax p(δ|μ(o)) differs from the posterior's argmax q(δ|μ(o),u) on the demo's own actions, on every frame, on the
+frames where the posterior's skill changes from the episode's previous frame (the demo's decisions), and on the
+frames whose posterior skill is rare (`RARE_SHARE`).
+
 The push skill is the skill argmax p(δ|μ(o)) executes most often on the held-out push frames. `auroc` says how well
 a signal separates the collapsed models (`paired.collapse_summary`'s definition) from the others.
 """
@@ -22,12 +27,13 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from lerobot.utils.constants import OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_latentfb.envs.experts import FetchPushExpert
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.loading import LoadedPolicy
 
+RARE_SHARE = 0.05  # a skill is rare on a set of frames when the posterior picks it on fewer than 5% of them
 PROBE_OFFSETS = (-0.03, 0.0, 0.03)  # m along the push direction, from the goal
 NEAR_GOAL = 0.05  # m: the env's success threshold
 GRIP, BLOCK, GOAL = slice(0, 2), slice(3, 5), slice(25, 27)  # xy of the gripper, the block, the goal (28-d state)
@@ -39,15 +45,24 @@ class ExpertFrames:
 
     states: np.ndarray  # (N, 28) float32
     modes: np.ndarray  # (N,) str
+    actions: np.ndarray | None = None  # (N, A) the demo's actions, in (episode, frame) order with `episodes`
+    episodes: np.ndarray | None = None  # (N,) episode index of each frame
 
     @classmethod
-    def of(cls, states: np.ndarray, expert: FetchPushExpert | None = None) -> "ExpertFrames":
+    def of(cls, states: np.ndarray, actions: np.ndarray | None = None, episodes: np.ndarray | None = None,
+           expert: FetchPushExpert | None = None) -> "ExpertFrames":  # fmt: skip
         states = np.asarray(states, dtype=np.float32)
         if states.ndim != 2 or states.shape[1] != 28:
             raise LatentFBError("states", "(N, 28) FetchPush states (the paper's order)", str(states.shape),
                                 "pass observation.state rows of a fetch_push dataset without state_split")  # fmt: skip
+        rows = [None if x is None else len(x) for x in (actions, episodes)]
+        if rows != [None, None] and rows != [len(states)] * 2:
+            raise LatentFBError("actions/episodes", f"both or neither, one row per state ({len(states)})",
+                                f"{rows[0]} / {rows[1]} rows",
+                                "pass the dataset's action and episode_index columns in the states' order")  # fmt: skip
         expert = expert or FetchPushExpert()
-        return cls(states, np.array([expert.mode(s) for s in states]))
+        actions = None if actions is None else np.asarray(actions, dtype=np.float32)
+        return cls(states, np.array([expert.mode(s) for s in states]), actions, episodes)
 
 
 def push_direction(states: np.ndarray) -> np.ndarray:
@@ -88,6 +103,28 @@ def skill_actions(loaded: LoadedPolicy, states: np.ndarray) -> tuple[np.ndarray,
     return log_prior.argmax(-1).cpu().numpy(), raw.cpu().numpy()
 
 
+@torch.no_grad()
+def switcher_and_posterior(loaded: LoadedPolicy, states: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, ...]:
+    """At z = μ(o): the switcher's argmax p(δ|z) and the posterior's argmax q(δ|z,u) on the demo's actions (N,) each
+    (`SkillHead.infer`, actions normalised by the checkpoint's own preprocessor)."""
+    skill_actions(loaded, states[:1])  # its checks: a state-only P skill head
+    batch = loaded.preprocessor({OBS_STATE: torch.from_numpy(states), ACTION: torch.from_numpy(actions)})
+    model = loaded.policy.acting
+    inference = model.head.infer(model.features(batch)[1], batch[ACTION], sample_latent=False)
+    return inference.skill_prior.argmax(-1).cpu().numpy(), inference.skill_posterior.argmax(-1).cpu().numpy()
+
+
+def switch_signals(prior: np.ndarray, posterior: np.ndarray, episodes: np.ndarray) -> dict[str, float | None]:
+    """The module docstring's task-free signals from the switcher's and the posterior's skill per frame (frames in
+    (episode, frame) order): the miss rate (switcher ≠ posterior) on all frames, on the frames where the posterior's
+    skill changes within an episode, and on the frames whose posterior skill is rare (None where a set is empty)."""
+    miss = prior != posterior
+    changes = np.r_[False, (posterior[1:] != posterior[:-1]) & (episodes[1:] == episodes[:-1])]
+    rare = np.bincount(posterior)[posterior] < RARE_SHARE * len(posterior)
+    rate = lambda where: float(miss[where].mean()) if where.any() else None  # noqa: E731
+    return {"all": rate(np.ones_like(miss)), "changes": rate(changes), "rare": rate(rare)}
+
+
 def diagnose(loaded: LoadedPolicy, frames: ExpertFrames) -> dict:
     """The module docstring's signals of one model on `frames`: its push skill and how often the push frames pick
     it, the probe's actions along u per offset (means over the push frames: the executed one, the push skill's, and
@@ -116,7 +153,9 @@ def diagnose(loaded: LoadedPolicy, frames: ExpertFrames) -> dict:
         "probe": probe,
         "near_goal_frames": int(again.sum()),
         "near_goal_miss_rate": None if executed_near is None else float(np.mean(executed_near == push_skill)),
-    }
+        **({} if frames.actions is None else {"switch_miss": switch_signals(
+            *switcher_and_posterior(loaded, frames.states, frames.actions), frames.episodes)}),
+    }  # fmt: skip
 
 
 def auroc(scores: np.ndarray, positive: np.ndarray) -> float | None:
