@@ -457,7 +457,8 @@ class LatentFBPolicy(PreTrainedPolicy):
                 repr(self.config.head),
                 "train a skill head to inspect skills",
             )
-        use_actions = use_actions and isinstance(batch, dict) and ACTION in batch
+        # LeRobot's preprocessor output carries `action: None` for an observation-only batch: no action, as absent
+        use_actions = use_actions and isinstance(batch, dict) and batch.get(ACTION) is not None
         self._check_batch(batch, need_action=use_actions, history=self.config.window_steps > 1)
         obs, h = self.acting.features(batch)
         self._check_finite(batch, obs)

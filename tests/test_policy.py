@@ -165,6 +165,9 @@ def test_infer_skills_posterior_is_bayes_rule(head):
     assert torch.equal(out.skill, out.skill_posterior.argmax(-1))
     prior_only = policy.infer_skills(batch, use_actions=False)
     assert prior_only.skill_posterior is None and torch.equal(prior_only.skill, prior_only.skill_prior.argmax(-1))
+    # LeRobot's preprocessor passes `action: None` through for an observation-only batch: read as no action
+    unlabelled = policy.infer_skills({**batch, "action": None})
+    assert unlabelled.skill_posterior is None and torch.equal(unlabelled.skill_prior, prior_only.skill_prior)
 
 
 def test_goals_and_gains_of_mdn_reproduce_its_means():
