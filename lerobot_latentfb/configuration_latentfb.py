@@ -176,6 +176,14 @@ class LatentFBConfig(PreTrainedConfig):
     # goal starts inside the data's latent cloud; a N(0, I) goal far from it draws no posterior mass and can stay
     # unused. The gains keep their init: K ~ N(0, 1/S) maps (g − z) of unit scale to the normalised action's scale.
     goal_init: str = "random"  # random (G ~ N(0, I)) | kmeans (feedback heads: latentfb, mdn_fb)
+    # Not in the paper (issue "No collapsed seed", a switcher for rare decisions): f_switcher as an MLP on z with these
+    # hidden widths. The paper's one linear layer draws straight boundaries between skills in z; stopping at the goal
+    # is a decision in a region of a few % of the frames (evaluation/collapse.py), which one boundary may not carve.
+    switcher_hidden_dims: tuple[int, ...] = ()  # f_switcher's hidden widths; () = the paper's linear layer
+    # Not in the paper (the same issue): the KL(q(δ|z,u) ‖ p(δ|z)) term the switcher learns from, each frame weighted by
+    # its posterior skills' batch usage^(−β) (`equations.skill_balance_weights`), so the few frames where the demo hands
+    # over to a rare skill are not drowned out by the frames of the common ones. latentfb only (its KL(δ) term).
+    switcher_balance: float = 0.0  # β ≥ 0; 0 = eq. 14's unweighted term, 1 = inverse usage
 
     # Execution (Algorithm 1).
     sample_latent: bool | None = None  # z ~ q(z|o) instead of its mean μ(o) (Algorithm 1 samples; HEAD_DEFAULTS)
@@ -335,11 +343,23 @@ class LatentFBConfig(PreTrainedConfig):
         if not (isinstance(self.kl_free_bits, int | float) and self.kl_free_bits >= 0):
             raise LatentFBError("policy.kl_free_bits", "nats ≥ 0 per latent dimension", repr(self.kl_free_bits),
                                 "pass e.g. --policy.kl_free_bits=0.5 (0 = off)")  # fmt: skip
-        for key in ("kl_warmup_steps", "kl_free_bits"):
+        if not (isinstance(self.switcher_balance, int | float) and self.switcher_balance >= 0):
+            raise LatentFBError("policy.switcher_balance", "β ≥ 0", repr(self.switcher_balance),
+                                "pass e.g. --policy.switcher_balance=0.5 (0 = off)")  # fmt: skip
+        for key in ("kl_warmup_steps", "kl_free_bits", "switcher_balance"):
             if getattr(self, key) and self.head != "latentfb":
-                raise LatentFBError(f"policy.{key}", "0 unless head=latentfb (the only head with a KL(z) term)",
+                raise LatentFBError(f"policy.{key}", "0 unless head=latentfb (its KL(z), KL(δ) terms)",
                                     repr(getattr(self, key)),
                                     f"drop --policy.{key}, or pass --policy.head=latentfb")  # fmt: skip
+        self.switcher_hidden_dims = tuple(self.switcher_hidden_dims)
+        if any(not isinstance(w, int) or w < 1 for w in self.switcher_hidden_dims):
+            raise LatentFBError("policy.switcher_hidden_dims", "positive integer widths (() = one linear layer)",
+                                repr(self.switcher_hidden_dims),
+                                "pass e.g. --policy.switcher_hidden_dims='[64]'")  # fmt: skip
+        if self.switcher_hidden_dims and self.head == "bc":
+            raise LatentFBError("policy.switcher_hidden_dims", "() with head=bc (it has no switcher)",
+                                repr(self.switcher_hidden_dims),
+                                "drop --policy.switcher_hidden_dims, or pick a skill head")  # fmt: skip
         if self.goal_init not in GOAL_INITS:
             raise LatentFBError("policy.goal_init", f"one of {GOAL_INITS}", repr(self.goal_init),
                                 "pass --policy.goal_init=random (or kmeans)")  # fmt: skip

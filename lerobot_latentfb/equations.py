@@ -102,6 +102,19 @@ def free_bits_kl(kl_per_dim: Tensor, free_bits: float) -> Tensor:
     return torch.where(active, kl_per_dim, torch.full_like(kl_per_dim, free_bits)).sum(-1)
 
 
+def skill_balance_weights(posterior: Tensor, beta: float) -> Tensor:
+    """Per-datapoint weights of KL(q(δ|z,u) ‖ p(δ|z)) that lift rare skills (not in the paper; issue "No collapsed
+    seed", a switcher for rare decisions): with n_c = mean_b q(δ=c|z_b,u_b) the batch's soft usage of skill c,
+
+        w_b ∝ Σ_c q(δ=c|z_b,u_b) · n_c^(−β),   normalised to mean_b w_b = 1,
+
+    so β = 0 gives 1 everywhere (eq. 14) and β = 1 weighs each skill's frames by its inverse usage (class-balanced
+    cross-entropy). posterior (B, C), detached by the caller → (B,)."""
+    usage = posterior.mean(0).clamp_min(torch.finfo(posterior.dtype).tiny)
+    weights = (posterior * usage.pow(-beta)).sum(-1)
+    return weights / weights.mean()
+
+
 def kl_warmup_factor(step: int, steps: int) -> float:
     """KL warm-up (Bowman et al. 2016, "Generating Sentences from a Continuous Space"; not in the paper, issue 17): the
     KL(z) weight at training step t ≥ 1 is β_t = min(1, t / N) times its own, so early steps fit the actions and the

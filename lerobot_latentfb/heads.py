@@ -60,7 +60,8 @@ class SkillHead(nn.Module):
         self.encoder = nn.Linear(feature_dim, s)
         if self.variational:
             self.encoder_raw_std = nn.Linear(feature_dim, s)
-        self.switcher = nn.Linear(s, c)  # f_switcher: one linear layer on z (paper's FetchPush setup)
+        # f_switcher: one linear layer on z (paper's FetchPush setup), or an MLP (switcher_hidden_dims)
+        self.switcher = mlp(s, config.switcher_hidden_dims, c) if config.switcher_hidden_dims else nn.Linear(s, c)
         self.action_std = nn.Linear(s, c * a)  # σ_u(z, c)
         if self.feedback:
             self.goals = nn.Parameter(torch.randn(c, s))  # G ∈ R^{C×S}, on the prior's scale
@@ -81,6 +82,7 @@ class SkillHead(nn.Module):
             self.register_buffer("prune_step", torch.zeros((), dtype=torch.long))  # training batches seen
         # Buffers only when on, so every other checkpoint keeps its state dict (the format fixtures).
         self.kl_free_bits, self.kl_warmup_steps = config.kl_free_bits, config.kl_warmup_steps
+        self.switcher_balance = config.switcher_balance
         if self.kl_warmup_steps:
             self.register_buffer("kl_step", torch.zeros((), dtype=torch.long))  # training batches seen
         self.kmeans_goals = config.goal_init == "kmeans"  # (feedback heads only: the config checks it)
@@ -197,6 +199,9 @@ class SkillHead(nn.Module):
         self.track_training_mass(log_prior, comp_ll)
         sign = {"recon": 1.0, "action": 1.0, "kl_z": -1.0, "kl_delta": -1.0}
         optimised = {**terms, "kl_z": self.optimised_kl_z(kl_z_dims, terms["kl_z"])}
+        if self.switcher_balance:  # the switcher's KL(δ) term, rare skills lifted (config: why); the log keeps eq. 14's
+            posterior = eq.skill_log_posterior(log_prior, comp_ll).exp().mean(0).detach()  # (B, C)
+            optimised["kl_delta"] = eq.skill_balance_weights(posterior, self.switcher_balance) * terms["kl_delta"]
         objective = sum(sign[k] * self.weights[k] * optimised[k] for k in sign)  # the ELBO when all weights are 1
         terms["elbo"] = sum(sign[k] * terms[k] for k in sign)  # always the unweighted ELBO, for the log
         terms["action_log_lik"] = eq.mixture_log_likelihood(log_prior, comp_ll).mean(0)
