@@ -171,6 +171,22 @@ def test_the_reliability_targets_read_the_seed_spread_and_adopt_only_a_clear_gai
     assert cut_lines[1].endswith("→ no verdict (a partial run: seeds [14, 15] not done)")  # not "met" on 4 of 6
 
 
+def test_a_fix_run_decides_by_the_collapse_fix_rule():
+    good = [0.95, 0.96, 0.95, 0.96, 0.95, 0.96]
+    fix = {**reliability([0.3, 0.2, *good], [0.95, 0.96, *good]), "preset_config": {"fix_rule": True}}
+    line = targets(fix, comparisons(fix))[2]
+    assert line.startswith("- LatentFB-EMA vs LatentFB (the collapse-fix rule): collapsed 0 vs 2 of 8 / 8 tuning seeds")
+    assert "over 8 and 6 good seeds" in line and line.endswith("→ adopt LatentFB-EMA")
+    few = {**reliability([0.3, 0.95, 0.96, 0.2], [0.95, 0.96, 0.95, 0.96]), "preset_config": {"fix_rule": True}}
+    assert targets(few, comparisons(few))[2].endswith("→ keep LatentFB")  # 2 good seeds: an interval ±20 wide
+    same = {**reliability([0.3, 0.95, 0.96, 0.2], [0.95, 0.2, 0.95, 0.3]), "preset_config": {"fix_rule": True}}
+    assert targets(same, comparisons(same))[2].endswith("→ keep LatentFB")  # as many collapses: no fix
+    preset = PRESETS["switcher_fix"]
+    assert preset.fix_rule and preset.diagnose and preset.episode_seed == TUNING_SEED
+    used = {s for name, p in PRESETS.items() if name != "switcher_fix" for s in p.seeds}
+    assert len(preset.seeds) == 8 and not used & set(preset.seeds)  # tuning seeds no other run has read
+
+
 def test_the_early_preset_shares_ema_cap80ks_reference_models_and_sets_each_arms_option():
     early, ema = fetchpush_options.arms(PRESETS["early"]), fetchpush_options.arms(PRESETS["ema_cap80k"])
     assert early["LatentFB"].model == ema["LatentFB"].model  # one --work_dir: the reference arm is not retrained

@@ -13,6 +13,7 @@ from lerobot_latentfb.evaluation.paired import (
     auc_of_curves,
     auc_weights,
     clopper_pearson,
+    collapse_fix_rule,
     collapse_summary,
     compare,
     crossed_interval,
@@ -403,3 +404,27 @@ def test_compare_reports_each_trained_arm_collapse_count():
     assert c["arms"]["b"]["collapse"]["collapsed"] == 0 and c["arms"]["expert"]["collapse"] is None
     assert compare({"a": arm, "b": good}, [0.1, 0.2, 0.3], reference="b")["arms"]["a"]["collapse"] is None  # no σ=0
     json.dumps(c)
+
+
+def seeds_at(rates: list[float], n_scales: int = 4, episodes: int = 200, seed: int = 0) -> np.ndarray:
+    """success[T, S, E]: training seed t succeeds with probability rates[t] at every σ of the grid."""
+    rng = np.random.default_rng(seed)
+    return (rng.random((len(rates), n_scales, episodes)) < np.asarray(rates)[:, None, None]).astype(float)
+
+
+def test_the_collapse_fix_rule_adopts_fewer_collapses_at_a_good_seed_auc_not_worse():
+    grid = [0.0, 0.1, 0.2, 0.3]
+    default = seeds_at([0.3, 0.95, 0.96, 0.94, 0.2, 0.95, 0.96, 0.95])  # 2 of 8 collapsed
+    fixed = seeds_at([0.95, 0.96, 0.94, 0.95, 0.96, 0.95, 0.94, 0.96], seed=1)
+    rule = collapse_fix_rule(fixed, default, grid)
+    assert rule["collapsed"] == (0, 2) and rule["good_seeds"] == (8, 6) and rule["adopted"]
+    assert rule["low"] <= rule["difference"] <= rule["high"] and abs(rule["difference"]) < 0.02
+    worse = fixed.copy()  # no collapse, and about 8 points worse on the noisy part of the grid
+    worse[:, 1:] = seeds_at([0.85] * 8, n_scales=3, seed=2)
+    rule_worse = collapse_fix_rule(worse, default, grid)
+    assert rule_worse["collapsed"][0] < 2 and rule_worse["low"] < -0.03 and not rule_worse["adopted"]
+    same = seeds_at([0.3, 0.95, 0.96, 0.94, 0.2, 0.95, 0.96, 0.95], seed=3)  # as many collapses
+    assert collapse_fix_rule(same, default, grid)["collapsed"] == (2, 2)
+    assert not collapse_fix_rule(same, default, grid)["adopted"]
+    with pytest.raises(LatentFBError, match=r"scales.*starts at σ = 0"):
+        collapse_fix_rule(fixed, default, [0.1, 0.2, 0.3, 0.4])

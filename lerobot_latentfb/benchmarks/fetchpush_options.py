@@ -71,6 +71,8 @@ class OptionsPreset:
     workers: int = 2
     # the collapse diagnostic (`evaluation.collapse`: no rollouts) of every model and of each snapshot it saved
     diagnose: bool = False
+    # decide each arm against the reference by `paired.collapse_fix_rule` (a collapse fix), not `tuning_decision`
+    fix_rule: bool = False
 
     @property
     def protocol(self) -> Protocol:
@@ -190,6 +192,13 @@ PRESETS = {
     # about 1 in 4, 16 seeds hold 3 or more collapsed ones with probability ≈ 0.8. It decides nothing: the fix's
     # confirmation needs seeds no diagnostic has read either.
     "collapse": replace(RELIABILITY, seeds=tuple(range(26, 42)), arms={"LatentFB": {}}, diagnose=True),
+    # Issue "No collapsed seed" item 2: the two switcher candidates against the shipped LatentFB on 8 tuning seeds no
+    # run has read (42 … 49), with snapshots (closed-loop selection is the second row) and the diagnostic, decided by
+    # the collapse-fix rule. Values set before any run: one hidden layer of 64 (4× the latent, 3× the skills), and
+    # β = 0.5, halfway to inverse usage (β = 1 would weigh a skill on 1% of the frames 100× a common one's frames).
+    "switcher_fix": replace(RELIABILITY, seeds=tuple(range(42, 50)), diagnose=True, fix_rule=True,
+                            arms={"LatentFB": {}, "LatentFB-switcher-mlp": {"switcher_hidden_dims": (64,)},
+                                  "LatentFB-switcher-balance": {"switcher_balance": 0.5}}),
     "ema_tiny": OptionsPreset(8, TINY_PLATEAU, (10, 11), {"gauss": (0.0, 0.3)}, 2, n_skills=4, val_fraction=0.25,
                               batch_size=32, workers=1, arms={"LatentFB": {}, "LatentFB-EMA": {"ema_decay": 0.9},
                                                               "LatentFB-meanz": {"sample_latent": False}},

@@ -258,6 +258,39 @@ def collapse_summary(success0: Sequence[float], auc: Sequence[float], alpha: flo
     }
 
 
+FIX_MARGIN = 0.03  # a collapse fix may lose at most 3 AUC points on the good seeds (the lower CI of the difference)
+
+
+def collapse_fix_rule(candidate: np.ndarray, default: np.ndarray, scales: Sequence[float], alpha: float = 0.05,
+                      margin: float = FIX_MARGIN) -> dict:  # fmt: skip
+    """Issue "No collapsed seed"'s rule for a fix, on the same tuning episodes: adopt the candidate when it collapses
+    on fewer training seeds than the default (`collapse_summary`) and its good seeds' AUC is not worse: the lower
+    bound of the seed-level interval of the two arms' good-seed difference (`crossed_interval` over the good seeds of
+    each arm) is ≥ −margin, a non-inferiority margin. success[T, S, E] of 0/1 per arm; σ = 0 first.
+
+    Returns {collapsed: (candidate, default), good_seeds: (candidate, default), difference, low, high, adopted}.
+    """
+    x_scales = check_scales(scales)
+    checked = check_arms({"candidate": candidate, "default": default}, x_scales, "default")
+    if x_scales[0] != 0:
+        raise LatentFBError("scales", "a grid that starts at σ = 0 (collapse reads success at σ = 0)",
+                            str(x_scales.tolist()), "evaluate at σ = 0 too")  # fmt: skip
+    weights = auc_weights(x_scales)
+    good, counts = {}, {}
+    for name, x in checked.items():
+        per_episode = np.einsum("tse,s->te", x, weights)
+        summary = collapse_summary(x[:, 0].mean(axis=1), per_episode.mean(axis=1), alpha)
+        keep = np.setdiff1d(np.arange(x.shape[0]), summary["collapsed_seeds"])
+        good[name], counts[name] = per_episode[keep], summary["collapsed"]
+    d = {"mean": None, "low": None, "high": None}
+    if len(good["candidate"]) and len(good["default"]):
+        d = crossed_interval(good["candidate"], good["default"], alpha, bounds=(-1.0, 1.0))
+    adopted = bool(counts["candidate"] < counts["default"] and d["low"] is not None and d["low"] >= -margin)
+    return {"collapsed": (counts["candidate"], counts["default"]),
+            "good_seeds": (len(good["candidate"]), len(good["default"])),
+            "difference": d["mean"], "low": d["low"], "high": d["high"], "adopted": adopted}  # fmt: skip
+
+
 def detectable_difference(se: float | None, df: float | None, alpha: float = 0.05, power: float = 0.8) -> float | None:
     """The smallest true difference this design detects (interval excluding 0) with probability `power`:
     (t_{df, 1−α/2} + t_{df, power}) · SE, with the SE and df of the seed-level interval (`crossed_interval`).

@@ -8,7 +8,14 @@ from typing import Any
 import matplotlib
 import numpy as np
 
-from lerobot_latentfb.evaluation.paired import auc_of_curves, compare, same_models_difference, sd_interval
+from lerobot_latentfb.evaluation.paired import (
+    FIX_MARGIN,
+    auc_of_curves,
+    collapse_fix_rule,
+    compare,
+    same_models_difference,
+    sd_interval,
+)
 from lerobot_latentfb.provenance import header
 from lerobot_latentfb.reports.collapse_report import collapse_lines
 from lerobot_latentfb.reports.intervals import (
@@ -108,8 +115,24 @@ def reliability_targets(result: dict[str, Any], comps: dict[str, dict[str, Any]]
     for arm, d in c["comparisons"].items():
         if c["arms"][arm]["fixed"]:
             continue
-        lines.append(tuning_decision(arm, c["reference"], d["auc"], bool(cap), missing))
+        if result.get("preset_config", {}).get("fix_rule"):
+            lines.append(fix_decision(result, arm, c["reference"], bool(cap), missing))
+        else:
+            lines.append(tuning_decision(arm, c["reference"], d["auc"], bool(cap), missing))
     return lines + budget_decisions(result, bool(cap), missing)
+
+
+def fix_decision(result: dict[str, Any], arm: str, ref: str, is_capped: bool, missing: list[int]) -> str:
+    """A collapse fix's line (`paired.collapse_fix_rule`, the Gaussian grid): fewer collapsed tuning seeds than the
+    shipped setting, and its good seeds' AUC not worse (the lower seed-level CI of the difference ≥ −3 points)."""
+    x = arrays(result, "gauss")
+    rule = collapse_fix_rule(x[arm], x[ref], result["scales"]["gauss"])
+    (k, k_ref), (n, n_ref) = rule["collapsed"], rule["good_seeds"]
+    told = ("no verdict (" + CAPPED + ")" if is_capped else f"no decision (a partial run: seeds {missing} not done)"
+            if missing else f"adopt {arm}" if rule["adopted"] else f"keep {ref}")  # fmt: skip
+    return (f"- {arm} vs {ref} (the collapse-fix rule): collapsed {k} vs {k_ref} of {len(x[arm])} / {len(x[ref])} "
+            f"tuning seeds; good-seed AUC {arm} − {ref} {difference(rule)} over {n} and {n_ref} good seeds, lower "
+            f"bound ≥ {-100 * FIX_MARGIN:.0f} needed → {told}")  # fmt: skip
 
 
 def budget_decisions(result: dict[str, Any], is_capped: bool, missing: list[int]) -> list[str]:
