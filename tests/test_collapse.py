@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from lerobot.utils.constants import OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_STATE
 from scipy.stats import mannwhitneyu
 
 from lerobot_latentfb.datasets.collect import collect_episodes
@@ -25,6 +25,9 @@ from lerobot_latentfb.evaluation.collapse import (
     moved_along_line,
     push_direction,
     skill_actions,
+    switch_signals,
+    switcher_and_posterior,
+    youden_threshold,
 )
 from lerobot_latentfb.evaluation.loading import load_policy
 
@@ -32,10 +35,17 @@ DEMO = Path(__file__).parents[1] / "benchmarks" / "fetchpush" / "demo_models" / 
 
 
 @pytest.fixture(scope="module")
-def demo_states() -> np.ndarray:
-    """Raw 28-d states of 4 DART demos (σ = 0.3, as the benchmarks collect), from the real FetchPush env."""
+def demo_episodes() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(states, actions, episode index) of 4 DART demos (σ = 0.3, as the benchmarks collect), from the real env."""
     episodes = collect_episodes(FetchPushEnvConfig(), 4, seed=777000, progress=False, execution_noise=0.3)
-    return np.concatenate([e.observations[OBS_STATE] for e in episodes])
+    states = np.concatenate([e.observations[OBS_STATE] for e in episodes])
+    actions = np.concatenate([e.actions for e in episodes])
+    return states, actions, np.concatenate([np.full(len(e.actions), i) for i, e in enumerate(episodes)])
+
+
+@pytest.fixture(scope="module")
+def demo_states(demo_episodes) -> np.ndarray:
+    return demo_episodes[0]
 
 
 def random_states(n: int, seed: int = 0) -> np.ndarray:
@@ -120,6 +130,21 @@ def test_a_demo_model_is_diagnosed_on_real_demos(demo_states):
     assert d["probe"]["+0.03"]["push_skill"] > 0
     miss = d["near_goal_miss_rate"]
     assert (miss is None) == (d["near_goal_frames"] == 0) and (miss is None or 0 <= miss <= 1)
+    assert "switch_miss" not in d  # frames without actions: no task-free signals
+
+
+def test_the_task_free_signals_read_the_switcher_against_the_posterior_on_the_demos_actions(demo_episodes):
+    states, actions, episodes = demo_episodes
+    loaded = load_policy("model", DEMO / "latentfb_C20_f100_s2", None, "cpu")
+    d = diagnose(loaded, ExpertFrames.of(states, actions, episodes))
+    prior, posterior = switcher_and_posterior(loaded, states, actions)
+    loaded.policy.config.sample_latent = False  # infer_skills at μ(o), as the diagnostic reads it
+    batch = loaded.preprocessor({OBS_STATE: torch.from_numpy(states), ACTION: torch.from_numpy(actions)})
+    skills = loaded.policy.infer_skills(batch)
+    assert np.array_equal(prior, skills.skill_prior.argmax(-1).numpy())
+    assert np.array_equal(posterior, skills.skill_posterior.argmax(-1).numpy())
+    assert d["switch_miss"] == switch_signals(prior, posterior, episodes)
+    assert 0 < d["switch_miss"]["all"] < 1
 
 
 def test_bad_input_to_the_diagnostic_is_refused_by_name(demo_states):
@@ -132,3 +157,35 @@ def test_bad_input_to_the_diagnostic_is_refused_by_name(demo_states):
     loaded.policy.config.controller = "pi"
     with pytest.raises(LatentFBError, match="policy.controller.*the P law on one frame"):
         skill_actions(loaded, demo_states)
+
+
+def test_the_switch_signals_count_misses_on_all_frames_on_changes_within_episodes_and_on_rare_skills():
+    posterior = np.array([0, 0, 1, 1, 0, 0] + [0] * 14 + [2])  # 21 frames; skill 2 on one frame: rare (< 5%)
+    episodes = np.array([0] * 4 + [1] * 17)
+    prior = posterior.copy()
+    prior[2] = 0  # a missed change (episode 0, 0 → 1)
+    prior[4] = 1  # episode 1 starts with skill 0 after episode 0's skill 1: no change counted there
+    prior[20] = 0  # the rare skill's frame missed, also a change
+    signals = switch_signals(prior, posterior, episodes)
+    assert signals["all"] == pytest.approx(3 / 21)
+    # changes within an episode: frames 2 (0→1), 20 (0→2); frame 4 starts a new episode: not a change
+    assert signals["changes"] == pytest.approx(2 / 2)
+    assert signals["rare"] == 1.0  # skill 2 is the only rare one (1 of 21 frames)
+    same = switch_signals(posterior, posterior, episodes)
+    assert same == {"all": 0.0, "changes": 0.0, "rare": 0.0}
+    assert switch_signals(np.zeros(5, int), np.zeros(5, int), np.zeros(5, int))["changes"] is None  # no change
+
+
+def test_youdens_cut_is_the_best_midpoint_by_brute_force():
+    rng = np.random.default_rng(4)
+    for _ in range(30):
+        scores = rng.integers(0, 8, size=12).astype(float)
+        positive = rng.random(12) < 0.4
+        cut = youden_threshold(scores, positive)
+        if positive.all() or not positive.any() or len(set(scores)) < 2:
+            assert cut is None
+            continue
+        values = sorted(set(scores))
+        best = max((np.mean(scores[positive] > t) - np.mean(scores[~positive] > t), -t)
+                   for t in [(a + b) / 2 for a, b in zip(values[:-1], values[1:], strict=True)])  # fmt: skip
+        assert cut[1] - cut[2] == pytest.approx(best[0]) and cut[0] == pytest.approx(-best[1])

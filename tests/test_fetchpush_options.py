@@ -121,6 +121,8 @@ def test_tiny_ema_preset_decides_on_tuning_seeds_and_episodes(tmp_path, capsys):
     # the collapse diagnostic read every model and each of its snapshots, and its section reports it per model
     assert sorted(result["collapse_diagnostic"]) == sorted(result["training"])
     for diagnosis in result["collapse_diagnostic"].values():
+        assert set(diagnosis["final"]["switch_miss"]) == set(diagnosis["final"]["switch_miss_train"]) == {
+            "all", "changes", "rare"}  # fmt: skip
         assert sorted(diagnosis["snapshots"]) == ["10", "5"] and list(diagnosis["final"]["probe"]) == [
             "-0.03",
             "+0.00",
@@ -129,6 +131,7 @@ def test_tiny_ema_preset_decides_on_tuning_seeds_and_episodes(tmp_path, capsys):
     assert "## Collapse diagnostic (no rollouts; at the mean latent)" in md
     section = md.split("## Collapse diagnostic")[1].split("\n## ")[0]
     assert section.count("| latentfb_dart_") == 4 and "separates them (AUROC" in section
+    assert "switch miss, training frames (what policy.switch_miss_warning reads), per model in %" in section
     assert (out / "collapse_snapshots.png").is_file()
     # what the run leaves after its first chunk when seeds go one a chunk: seed 10 alone, marked partial
     for kind in result["outcomes"].values():

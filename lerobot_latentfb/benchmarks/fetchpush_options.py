@@ -43,6 +43,7 @@ from lerobot_latentfb.provenance import provenance, started
 from lerobot_latentfb.reports.options_report import BUDGET, SELECTED, write_options_report
 from lerobot_latentfb.training import Plateau
 
+DIAGNOSED_TRAIN_EPISODES = 100  # training episodes the diagnostic reads the switch signals on (5000 frames)
 PI_KEYS = ("integral_window", "integral_limit", "integral_switch")  # the PI arm's controller settings (defaults)
 PI_ARMS = {"LatentFB-P": {}, "LatentFB-PI": {"controller": "pi"}}  # the PI arm: everything else as the P arm
 
@@ -337,9 +338,14 @@ def run_options(preset_name: str, output_dir: Path, work_dir: Path, command: str
 def diagnose_models(models: list[Model], preset: OptionsPreset, data: dict[str, tuple[Path, int]], root: Path,
                     launcher: str) -> dict[str, dict[str, Any]]:  # fmt: skip
     """Per model name, the collapse diagnostic of it and its snapshots on the held-out episodes of its training data
-    (those its plateau read), cached under `root/diagnostic`."""
-    jobs = [(root / "train" / m.name, REPO_ID, data[m.data][0], held_out_episodes(preset.protocol, data[m.data][1]),
-             root / "diagnostic" / f"{m.name}.json") for m in models]  # fmt: skip
+    (those its plateau read), and its task-free switch signals on its first `DIAGNOSED_TRAIN_EPISODES` training
+    episodes, cached under `root/diagnostic`."""
+    jobs = []
+    for m in models:
+        root_of, n_episodes = data[m.data]
+        held_out = held_out_episodes(preset.protocol, n_episodes)
+        seen = list(range(min(DIAGNOSED_TRAIN_EPISODES, n_episodes - len(held_out))))  # the first training episodes
+        jobs.append((root / "train" / m.name, REPO_ID, root_of, held_out, root / "diagnostic" / f"{m.name}.json", seen))
     found = run_jobs(collapse_diagnostic, jobs, preset.workers, launcher, "collapse diagnostic")
     return {m.name: d for m, d in zip(models, found, strict=True)}
 

@@ -37,7 +37,7 @@ from lerobot_latentfb.configuration_latentfb import PRE_FIELD_VALUES, LatentFBCo
 from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.action_error import action_error_sources
-from lerobot_latentfb.evaluation.collapse import ExpertFrames, diagnose
+from lerobot_latentfb.evaluation.collapse import ExpertFrames, diagnose, switch_signals, switcher_and_posterior
 from lerobot_latentfb.evaluation.latents import encode_episodes
 from lerobot_latentfb.evaluation.loading import load_policy
 from lerobot_latentfb.evaluation.robustness import evaluate_robustness
@@ -311,22 +311,37 @@ def held_out_action_error(ckpt: Path, repo_id: str, val_root: Path, episodes: li
     return action_error_sources(loaded, LeRobotDataset(repo_id, root=val_root, episodes=episodes))
 
 
-def collapse_diagnostic(run_dir: Path, repo_id: str, data_root: Path, episodes: list[int], out: Path) -> dict[str, Any]:
+def collapse_diagnostic(run_dir: Path, repo_id: str, data_root: Path, episodes: list[int], out: Path,
+                        train_episodes: list[int] | None = None) -> dict[str, Any]:  # fmt: skip
     """The collapse signals (`evaluation.collapse.diagnose`, no rollouts) of a finished run's final model and of
-    every snapshot it saved, on the held-out `episodes` of `data_root`; cached in `out` (a JSON file)."""
+    every snapshot it saved, on the held-out `episodes` of `data_root`, and with `train_episodes` the final model's
+    task-free switch signals on those training episodes too (`switch_miss_train`: what a training run reads);
+    cached in `out` (a JSON file)."""
     if out.is_file():
-        return json.loads(out.read_text())
-    dataset = LeRobotDataset(repo_id, root=data_root, episodes=episodes)
-    order, episode_index = frame_order(dataset)
-    columns = numpy_columns(dataset, [OBS_STATE, ACTION])
-    frames = ExpertFrames.of(columns[OBS_STATE][order], columns[ACTION][order], episode_index[order])
-    diagnosed = {"final": diagnose(load_policy("model", run_dir / "pretrained_model", None, "cpu"), frames)}
+        cached = json.loads(out.read_text())
+        if "switch_miss" in cached["final"]:  # a cache written before the task-free signals is recomputed
+            return cached
+    frames = expert_frames(repo_id, data_root, episodes)
+    final = load_policy("model", run_dir / "pretrained_model", None, "cpu")
+    diagnosed = {"final": diagnose(final, frames)}
+    if train_episodes:
+        seen = expert_frames(repo_id, data_root, train_episodes)
+        skills = switcher_and_posterior(final, seen.states, seen.actions)
+        diagnosed["final"]["switch_miss_train"] = switch_signals(*skills, seen.episodes)
     if (run_dir / "snapshots").is_dir():
         diagnosed["snapshots"] = {str(step): diagnose(load_policy("model", path, None, "cpu"), frames)
                                   for step, path in run_checkpoints(run_dir, "run_dir")}  # fmt: skip
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(diagnosed, indent=1))
     return diagnosed
+
+
+def expert_frames(repo_id: str, data_root: Path, episodes: list[int]) -> ExpertFrames:
+    """The `episodes` of a FetchPush dataset as `ExpertFrames`, in (episode, frame) order, with actions."""
+    dataset = LeRobotDataset(repo_id, root=data_root, episodes=episodes)
+    order, episode_index = frame_order(dataset)
+    columns = numpy_columns(dataset, [OBS_STATE, ACTION])
+    return ExpertFrames.of(columns[OBS_STATE][order], columns[ACTION][order], episode_index[order])
 
 
 def skill_table(ckpt: Path, repo_id: str, val_root: Path) -> dict[str, Any]:

@@ -167,3 +167,17 @@ def auroc(scores: np.ndarray, positive: np.ndarray) -> float | None:
         return None
     greater = (pos[:, None] > neg[None, :]).sum() + 0.5 * (pos[:, None] == neg[None, :]).sum()
     return float(greater / (pos.size * neg.size))
+
+
+def youden_threshold(scores: np.ndarray, positive: np.ndarray) -> tuple[float, float, float] | None:
+    """The cut t that best separates positives (flagged: score > t) from negatives by Youden's J = TPR − FPR,
+    among the midpoints between consecutive distinct scores (the lowest such midpoint on ties): (t, TPR, FPR); None
+    without both classes or with one distinct score."""
+    s, y = np.asarray(scores, dtype=np.float64), np.asarray(positive, dtype=bool)
+    values = np.unique(s)
+    if y.all() or not y.any() or len(values) < 2:
+        return None
+    cuts = (values[1:] + values[:-1]) / 2
+    rates = [(float(np.mean(s[y] > t)), float(np.mean(s[~y] > t))) for t in cuts]
+    best = int(np.argmax([tpr - fpr for tpr, fpr in rates]))
+    return float(cuts[best]), *rates[best]

@@ -8,19 +8,28 @@ from typing import Any
 import matplotlib
 import numpy as np
 
-from lerobot_latentfb.evaluation.collapse import PROBE_OFFSETS, auroc
+from lerobot_latentfb.evaluation.collapse import PROBE_OFFSETS, auroc, youden_threshold
 from lerobot_latentfb.evaluation.paired import COLLAPSE_AUC, COLLAPSE_SUCCESS0
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 PAST = f"{PROBE_OFFSETS[-1]:+.2f}"  # the probe's offset past the goal
+# what policy.switch_miss_warning reads during training (a running mean over training batches, at μ(o))
+TRAIN_SIGNAL = "switch miss, training frames (what policy.switch_miss_warning reads)"
 # Each signal: (its name in the report, how to read it from one diagnosis); a higher value is read as more
 # collapse-prone.
 SIGNALS = {
     f"executed action along u at {100 * PROBE_OFFSETS[-1]:+.0f} cm": lambda d: d["probe"][PAST]["executed"],
     f"push skill executed at {100 * PROBE_OFFSETS[-1]:+.0f} cm": lambda d: d["probe"][PAST]["push_skill_executed"],
     "near-goal switch miss rate": lambda d: d["near_goal_miss_rate"],
+    # task-free (`collapse.switch_signals`): the switcher's argmax against the posterior's on the demo's actions
+    "switch miss, held-out frames": lambda d: d.get("switch_miss", {}).get("all"),
+    "switch miss, held-out frames where the posterior's skill changes": lambda d: d.get("switch_miss", {}).get(
+        "changes"
+    ),
+    "switch miss, held-out rare-skill frames": lambda d: d.get("switch_miss", {}).get("rare"),
+    TRAIN_SIGNAL: lambda d: d.get("switch_miss_train", {}).get("all"),
 }
 
 
@@ -86,6 +95,7 @@ def collapse_lines(result: dict[str, Any], output_dir: Path) -> list[str]:
         known = [v is not None for v in values]
         a = auroc(np.array([v for v in values if v is not None]), collapsed[known])
         lines.append(f"- {name}: AUROC {'—' if a is None else f'{a:.2f}'} over {sum(known)} models")
+    lines += warning_lines(rows, collapsed)
     points = [(r, p) for r in rows for p in snapshot_points(result, r)]
     if points:
         first = next(iter(SIGNALS))
@@ -98,6 +108,22 @@ def collapse_lines(result: dict[str, Any], output_dir: Path) -> list[str]:
                   "![the probe and the closed-loop AUC over training](collapse_snapshots.png)"]  # fmt: skip
         plot_snapshots(result, rows, output_dir / "collapse_snapshots.png", first)
     return [*lines, ""]
+
+
+def warning_lines(rows: list[dict[str, Any]], collapsed: np.ndarray) -> list[str]:
+    """Each model's training-frame switch miss beside its outcome, and the cut that separates the collapsed models
+    best (`collapse.youden_threshold`): the value `policy.switch_miss_warning` may take."""
+    values = [SIGNALS[TRAIN_SIGNAL](r["diagnosis"]["final"]) for r in rows]
+    if any(v is None for v in values):
+        return []
+    per_model = ", ".join(f"{100 * v:.1f}{'*' if c else ''}" for v, c in sorted(zip(values, collapsed, strict=True)))
+    cut = youden_threshold(np.array(values), collapsed)
+    told = ("no cut: one class, or one value" if cut is None else
+            f"the best cut (Youden's J) flags a model above {100 * cut[0]:.1f}%: {100 * cut[1]:.0f}% of the collapsed "
+            f"and {100 * cut[2]:.0f}% of the others")  # fmt: skip
+    return ["", f"The {TRAIN_SIGNAL}, per model in % (sorted; * collapsed): {per_model}. On these models {told}.",
+            "This is the training-time warning's evidence: a model flagged here is one to select in closed loop or "
+            "retrain, not a proof that it collapses."]  # fmt: skip
 
 
 def plot_snapshots(result: dict[str, Any], rows: list[dict[str, Any]], path: Path, signal: str) -> None:
