@@ -9,6 +9,7 @@
     latentfb-bench --benchmark=multitask --preset=default # benchmarks/multitask: MetaWorld MT10, one policy per head
     latentfb-bench --benchmark=latency --preset=default   # benchmarks/latency.md: select_action and training speed
     latentfb-bench --benchmark=soak --preset=default      # benchmarks/soak.md: non-finite values over 10k steps
+    latentfb-bench --index                                # benchmarks/README.md: the index of every committed result
 
 The benchmarks and their presets are `lerobot_latentfb.benchmarks.BENCHMARKS`. Writes the results JSON, the
 report and its PNGs into --output_dir (default: the benchmark's folder for the preset, e.g.
@@ -33,6 +34,7 @@ class BenchConfig:
     work_dir: Path | None = None  # datasets + checkpoints; default outputs/bench/<benchmark>
     launcher: str = "local"  # local | ray: where the train/evaluate jobs run (Ray: `pip install -e ".[scale]"`)
     report_only: bool = False  # rewrite the report and the PNGs from an existing results JSON, run nothing
+    index: bool = False  # write benchmarks/README.md, the index of every results file under benchmarks/; run nothing
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -40,7 +42,14 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def run(cfg: BenchConfig) -> Path:
-    """Run (or with report_only re-render) one benchmark preset; returns the report's path."""
+    """Run (or with report_only re-render) one benchmark preset; returns the report's path. With index: write the
+    results index (benchmarks/README.md) instead and return its path."""
+    if cfg.index:
+        from lerobot_latentfb.reports.results_index import write
+
+        path = write()
+        print(f"index: {path}")
+        return path
     benchmark = get_benchmark(cfg.benchmark)
     preset = cfg.preset or benchmark.default_preset
     benchmark.check_preset(preset, cfg.benchmark)
