@@ -226,6 +226,11 @@ def soak_finding(result: dict[str, Any]) -> str:
             f"{errors} with a loss error")  # fmt: skip
 
 
+def throughput_finding(result: dict[str, Any]) -> str:
+    total = result["cpu_seconds"]
+    return f"CPU share of a robustness sweep, %: {listing({k: v / total for k, v in result['buckets'].items()})}"
+
+
 FINDINGS: dict[str, Callable[[dict[str, Any]], str]] = {
     "fetchpush": fetchpush_finding,
     "lasa": lasa_finding,
@@ -236,6 +241,7 @@ FINDINGS: dict[str, Callable[[dict[str, Any]], str]] = {
     "writing": writing_finding,
     "latency": latency_finding,
     "soak": soak_finding,
+    "throughput": throughput_finding,
 }
 
 
