@@ -58,7 +58,9 @@ EXECUTION_KEYS = ("sample_latent", "sample_action", "skill_persistence", "integr
 # with. `jobs.same_config` reads a missing field as this value, so adding a field whose default reproduces the old
 # behaviour keeps every cached model, while recon_cameras (added with a new default, False) does not.
 PRE_FIELD_VALUES = {"recon_cameras": True, "optimizer_grad_clip_norm": 10.0, "switcher_lr_scale": 1.0,
-                    "feedback_lr_scale": 1.0}  # fmt: skip
+                    "feedback_lr_scale": 1.0, "switcher_hidden_dims": [], "switcher_balance": 0.0}  # fmt: skip
+# Fields that change what a training run logs or says, never its weights: a cached model is reused whatever they were.
+NOT_TRAINING_FIELDS = ("switch_miss_warning",)
 
 
 @PreTrainedConfig.register_subclass("latentfb")

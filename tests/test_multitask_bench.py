@@ -85,6 +85,14 @@ def test_tiny_multitask_preset_through_the_command(tmp_path, capsys):
     assert same_config(job) and reusable(job)
     (job.checkpoint / "config.json").write_text(json.dumps({k: v for k, v in saved.items() if k != "latent_dim"}))
     assert not same_config(job)  # a field missing from that table: which value it had is not known
+    # the switcher options added later were off (PRE_FIELD_VALUES); the switch-miss warning never changes weights
+    new_fields = ("switcher_hidden_dims", "switcher_balance", "switch_miss_warning")
+    (job.checkpoint / "config.json").write_text(json.dumps({k: v for k, v in saved.items() if k not in new_fields}))
+    assert same_config(job) and reusable(job)
+    (job.checkpoint / "config.json").write_text(json.dumps({**saved, "switch_miss_warning": 0.5}))
+    assert same_config(job)
+    (job.checkpoint / "config.json").write_text(json.dumps({**saved, "switcher_balance": 0.5}))
+    assert not same_config(job)
     capsys.readouterr()
 
 

@@ -33,7 +33,7 @@ from lerobot.policies.factory import make_policy_config
 from lerobot.utils.constants import ACTION, OBS_STATE
 from tqdm import tqdm
 
-from lerobot_latentfb.configuration_latentfb import PRE_FIELD_VALUES, LatentFBConfig
+from lerobot_latentfb.configuration_latentfb import NOT_TRAINING_FIELDS, PRE_FIELD_VALUES, LatentFBConfig
 from lerobot_latentfb.datasets.collect import collect_episodes, write_dataset
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.action_error import action_error_sources
@@ -152,10 +152,11 @@ def same_config(job: TrainJob) -> bool:
     its settings, so a default changed since it was trained (recon_cameras, say) would otherwise reuse a model trained
     under the old one. A field the saved config lacks (added since) counts as the value the model was trained with
     (`PRE_FIELD_VALUES`); a field missing from that table is a mismatch: which value reproduces the old model is not
-    known here, so the model is trained again."""
+    known here, so the model is trained again. Fields that never change the weights (`NOT_TRAINING_FIELDS`) are not
+    compared."""
     fresh = json.loads(json.dumps(draccus.encode(job_config(job), PreTrainedConfig)))
     saved = {**PRE_FIELD_VALUES, **json.loads((job.checkpoint / "config.json").read_text())}
-    return all(k in saved and fresh[k] == saved[k] for k in fresh if k not in DATA_FIELDS)
+    return all(k in saved and fresh[k] == saved[k] for k in fresh if k not in (*DATA_FIELDS, *NOT_TRAINING_FIELDS))
 
 
 def reusable(job: TrainJob) -> bool:
