@@ -145,11 +145,13 @@ class LatentFBConfig(PreTrainedConfig):
     skill_prune_mass: float = 0.0  # τ_prune, a share of the posterior mass; 0 = off (the paper's fixed C)
     skill_prune_after: int = 500  # training steps before any skill may be pruned (the running mean warms up)
     # Not in the paper: a warning, at training time, of FetchPush's closed-loop collapse, which neither the loss nor the
-    # held-out action error shows (evaluation/collapse.py). Every SWITCH_CHECK_EVERY training steps the policy reads the
-    # share of its batch where the switcher's argmax p(δ|μ(o)) differs from the posterior's q(δ|μ(o),u); when their
-    # running mean exceeds this share it warns once. The value is read off the collapse diagnostic's models
-    # (benchmarks/fetchpush/collapse/RESULTS.md); 0 = off. Skill heads only.
-    switch_miss_warning: float = 0.0  # a share of training frames in [0, 1); 0 = off
+    # held-out action error shows (evaluation/collapse.py). Every 50 training steps the policy reads the share of its
+    # batch where the switcher's argmax p(δ|μ(o)) differs from the posterior's q(δ|μ(o),u); a checkpoint saved from step
+    # 20000 on with their running mean above this share warns once. 0.16: on the collapse diagnostic's 16 models the
+    # two collapsed ones read 17.2% and 20.1% on training frames, the others 11.2–14.3%, the best cut 15.8%
+    # (benchmarks/fetchpush/collapse/RESULTS.md). Calibrated on FetchPush only; 0 = off. bc has no switcher: it reads
+    # nothing.
+    switch_miss_warning: float = 0.16  # a share of training frames in [0, 1); 0 = off
 
     # Loss (−ELBO of eq. 14; weights default to 1 = the paper's ELBO).
     # Reparameterised z ~ q(z|o) samples per datapoint (authors' code: 10; the paper gives no number). 1 is the
@@ -384,10 +386,6 @@ class LatentFBConfig(PreTrainedConfig):
             raise LatentFBError("policy.switch_miss_warning", "a share of training frames in [0, 1)",
                                 repr(self.switch_miss_warning),
                                 "pass e.g. --policy.switch_miss_warning=0.2 (0 = off)")  # fmt: skip
-        if self.switch_miss_warning > 0 and self.head == "bc":
-            raise LatentFBError("policy.switch_miss_warning", "0 with head=bc (it has no switcher)",
-                                repr(self.switch_miss_warning),
-                                "drop --policy.switch_miss_warning, or pick a skill head")  # fmt: skip
         if not isinstance(self.skill_prune_after, int) or self.skill_prune_after < 0:
             raise LatentFBError("policy.skill_prune_after", "an integer ≥ 0 (training steps)",
                                 repr(self.skill_prune_after), "pass e.g. --policy.skill_prune_after=500")  # fmt: skip

@@ -4,6 +4,7 @@ import copy
 import logging
 import math
 from collections import deque
+from pathlib import Path
 from typing import Unpack
 
 import torch
@@ -21,8 +22,9 @@ from lerobot_latentfb.model_card import model_card
 from lerobot_latentfb.processor_latentfb import check_stats
 
 # policy.switch_miss_warning: one reading every 50 training steps (a no-grad pass at μ(o): ~2% of a step), their
-# running mean over ~10 readings, and none before the 20th reading (1000 steps: the skills are still forming).
-SWITCH_CHECK_EVERY, SWITCH_MISS_DECAY, SWITCH_WARM_UP = 50, 0.9, 20
+# running mean over ~10 readings, judged at each checkpoint saved from step 20000 on (the share has settled by then in
+# every model of benchmarks/fetchpush/collapse; before, it falls from 22–33% in all of them).
+SWITCH_CHECK_EVERY, SWITCH_MISS_DECAY, SWITCH_WARN_AFTER = 50, 0.9, 20000
 
 
 class LatentFB(nn.Module):
@@ -347,7 +349,8 @@ class LatentFBPolicy(PreTrainedPolicy):
         valid = (self.model.window_valid(batch),) if self.config.controller == "pi" else ()
         per_sample, terms = self.model.head.loss(h, obs, batch[ACTION], *valid)
         info = {name: value.mean().item() for name, value in terms.items()}
-        if self.training and self.config.switch_miss_warning and self.training_forwards % SWITCH_CHECK_EVERY == 0:
+        reads = self.config.has_skills and self.config.switch_miss_warning
+        if self.training and reads and self.training_forwards % SWITCH_CHECK_EVERY == 0:
             self._read_switching(h, batch[ACTION], *valid)
         if self.training and self.switch_miss is not None:  # every step: LeRobot's log line shows each step's info
             info["switch_miss"] = self.switch_miss
@@ -360,22 +363,29 @@ class LatentFBPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def _read_switching(self, h: Tensor, action: Tensor, *valid: Tensor) -> None:
-        """The batch's share where p(δ|μ(o)) and q(δ|μ(o),u) pick different skills; updates its running mean and warns
-        once when that exceeds `switch_miss_warning` (config: why)."""
+        """The batch's share where p(δ|μ(o)) and q(δ|μ(o),u) pick different skills, into its running mean."""
         inference = self.model.head.infer(h.detach(), action, False, *valid)
         miss = (inference.skill_prior.argmax(-1) != inference.skill_posterior.argmax(-1)).float().mean().item()
         previous = self.switch_miss
         self.switch_miss = miss if previous is None else SWITCH_MISS_DECAY * previous + (1 - SWITCH_MISS_DECAY) * miss
-        readings = self.training_forwards // SWITCH_CHECK_EVERY
-        if readings >= SWITCH_WARM_UP and self.switch_miss > self.config.switch_miss_warning and not self._warned:
+
+    def _save_pretrained(self, save_directory: Path, state_dict: dict[str, Tensor] | None = None) -> None:
+        """LeRobot's checkpoint writer (lerobot-train calls it every --save_freq steps and at the end), after the
+        switch-miss check: the share falls for every model early in training and settles by ~20000 steps
+        (`benchmarks/fetchpush/collapse`), so a checkpoint is judged only from `SWITCH_WARN_AFTER` steps on."""
+        threshold = self.config.switch_miss_warning
+        settled = self.switch_miss is not None and self.training_forwards >= SWITCH_WARN_AFTER
+        if threshold and settled and self.switch_miss > threshold and not self._warned:
             self._warned = True
             logging.warning(
-                f"policy.switch_miss_warning: the switcher p(δ|z) and the skill posterior q(δ|z,u) disagree on "
-                f"{100 * self.switch_miss:.0f}% of the training frames (running mean at step "
-                f"{self.training_forwards}), above {100 * self.config.switch_miss_warning:.0f}%: on FetchPush such "
-                "models are the ones that collapse in closed loop (benchmarks/fetchpush/collapse). Save checkpoints "
-                "(--save_freq) and select one in closed loop (latentfb-select), or train another seed"
+                f"policy.switch_miss_warning: at step {self.training_forwards} the switcher p(δ|z) and the skill "
+                f"posterior q(δ|z,u) disagree on {100 * self.switch_miss:.1f}% of the training frames (running mean), "
+                f"above {100 * threshold:.0f}%. On FetchPush the models above it were the ones that collapsed in "
+                "closed loop (benchmarks/fetchpush/collapse); on another task the share that matters may differ. "
+                "Save checkpoints (--save_freq) and select one in closed loop (latentfb-select), or train another "
+                "seed; --policy.switch_miss_warning=0 turns this off"
             )  # fmt: skip
+        super()._save_pretrained(save_directory, state_dict)
 
     def _non_finite_loss(self, batch: dict[str, Tensor], terms: dict[str, Tensor], per_sample: Tensor):
         """Name what went non-finite: an input key, else the loss terms, the step and the batch rows."""
