@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from lerobot_latentfb.reports import results_index as ri
+from lerobot_latentfb.benchmarks import results_index as ri
 from lerobot_latentfb.scripts import bench
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -45,7 +45,7 @@ def run(cfg: BenchConfig) -> Path:
     """Run (or with report_only re-render) one benchmark preset; returns the report's path. With index: write the
     results index (benchmarks/README.md) instead and return its path."""
     if cfg.index:
-        from lerobot_latentfb.reports.results_index import write
+        from lerobot_latentfb.benchmarks.results_index import write
 
         path = write()
         print(f"index: {path}")
