@@ -3,6 +3,7 @@ q(δ|μ(o),u) argmax), its running mean in the log (through LeRobot's own lerobo
 saved once the share has settled, and the errors."""
 
 import logging
+import sys
 
 import pytest
 import torch
@@ -76,7 +77,12 @@ def test_bc_reads_nothing():
 def test_lerobot_train_logs_the_running_mean(switching_dataset, tmp_path, capfd):
     """LeRobot's train loop, in this process (its logging set-up replaces pytest's handler: read the console): the
     running mean in its log line; no warning before the share has settled."""
-    lerobot_train_switching(switching_dataset, tmp_path / "out", 4 * SWITCH_CHECK_EVERY)
+    root = logging.getLogger()
+    try:
+        lerobot_train_switching(switching_dataset, tmp_path / "out", 4 * SWITCH_CHECK_EVERY)
+    finally:  # LeRobot's console handler writes to this test's capture of stderr, closed after it: later tests in
+        for handler in [h for h in root.handlers if getattr(h, "stream", None) is sys.stderr]:  # this process would
+            root.removeHandler(handler)  # print "--- Logging error ---" tracebacks
     console = capfd.readouterr()
     assert "switch_miss:" in console.out + console.err
     assert WARNING not in console.out + console.err
