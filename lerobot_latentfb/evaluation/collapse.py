@@ -82,11 +82,9 @@ def moved_along_line(states: np.ndarray, offset: float, u: np.ndarray) -> np.nda
     return moved
 
 
-@torch.no_grad()
-def skill_actions(loaded: LoadedPolicy, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """At z = μ(o) of each raw state: (the executed skill argmax p(δ|z) (N,), every skill's mean action in the env's
-    units (N, C, A), through the checkpoint's own postprocessor)."""
-    config, model = loaded.policy.config, loaded.policy.acting
+def check_diagnosable(loaded: LoadedPolicy) -> None:
+    """A LatentFBError unless the checkpoint is a state-only P skill head on one frame (each state is read alone)."""
+    config = loaded.policy.config
     if not config.has_skills or config.state_keys != [OBS_STATE] or config.image_keys or config.uses_task:
         raise LatentFBError("policy", "a state-only skill head on observation.state (latentfb, mdn_fb, mdn)",
                             f"head {config.head!r}, inputs {sorted(config.input_features)}",
@@ -95,6 +93,14 @@ def skill_actions(loaded: LoadedPolicy, states: np.ndarray) -> tuple[np.ndarray,
         raise LatentFBError("policy.controller", "the P law on one frame (each state is read alone)",
                             f"controller {config.controller!r}, n_obs_steps {config.n_obs_steps}",
                             "diagnose a controller=p, n_obs_steps=1 checkpoint")  # fmt: skip
+
+
+@torch.no_grad()
+def skill_actions(loaded: LoadedPolicy, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """At z = μ(o) of each raw state: (the executed skill argmax p(δ|z) (N,), every skill's mean action in the env's
+    units (N, C, A), through the checkpoint's own postprocessor)."""
+    check_diagnosable(loaded)
+    model = loaded.policy.acting
     batch = loaded.preprocessor({OBS_STATE: torch.from_numpy(np.asarray(states, dtype=np.float32))})
     z = model.head.encoder(model.features(batch)[1])
     log_prior, means, _ = model.head.components(z)
@@ -107,7 +113,7 @@ def skill_actions(loaded: LoadedPolicy, states: np.ndarray) -> tuple[np.ndarray,
 def switcher_and_posterior(loaded: LoadedPolicy, states: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, ...]:
     """At z = μ(o): the switcher's argmax p(δ|z) and the posterior's argmax q(δ|z,u) on the demo's actions (N,) each
     (`SkillHead.infer`, actions normalised by the checkpoint's own preprocessor)."""
-    skill_actions(loaded, states[:1])  # its checks: a state-only P skill head
+    check_diagnosable(loaded)
     batch = loaded.preprocessor({OBS_STATE: torch.from_numpy(states), ACTION: torch.from_numpy(actions)})
     model = loaded.policy.acting
     inference = model.head.infer(model.features(batch)[1], batch[ACTION], sample_latent=False)
