@@ -160,8 +160,18 @@ class SkillHead(nn.Module):
         return eq.windowed_integral(window, valid, self.goals, self.integral_limit)
 
     # --- training -----------------------------------------------------------------------------------
-    def loss(self, h: Tensor, obs: Tensor, action: Tensor, valid: Tensor | None = None) -> tuple[Tensor, dict]:
+    def noise_shape(self, leading: tuple[int, ...]) -> tuple[int, ...] | None:
+        """The shape of the standard normal ε the loss draws for z = μ + σ ε, for features h of shape (*leading, F):
+        (N, B, S), or (N, B, W, S) for the PI controller's window; None for the deterministic heads (no draws)."""
+        return (self.n_samples, *leading, self.latent_dim) if self.variational else None
+
+    def loss(
+        self, h: Tensor, obs: Tensor, action: Tensor, valid: Tensor | None = None, noise: Tensor | None = None
+    ) -> tuple[Tensor, dict]:
         """Per-sample loss (B,) and per-sample terms: −ELBO (eq. 14) for SW, else −eq. 1.
+
+        `noise`: the ε of `noise_shape`, drawn by the caller (a seed-batched run draws each member's from its own
+        generator, outside the vectorised step); None draws it here from the global generator, the same numbers.
 
         controller=pi: `h` is (B, W, F), the features of W consecutive frames (current last), and `valid` (B, W)
         marks those inside the episode. Eq. 14 changes in its action term only: u_t's mean is the PI law, whose
@@ -183,11 +193,12 @@ class SkillHead(nn.Module):
             return -log_lik, {"action_log_lik": log_lik}
 
         integral = None
+        if noise is None:
+            noise = torch.randn(self.noise_shape((h if window is None else window).shape[:-1]), device=mean.device)
         if window is None:
-            z = mean + std * torch.randn((self.n_samples, *mean.shape), device=mean.device)  # (N, B, S)
+            z = mean + std * noise  # (N, B, S)
         else:
             window_mean, window_std = self.encode(window)  # (B, W, S)
-            noise = torch.randn((self.n_samples, *window_mean.shape), device=mean.device)
             z_window = window_mean + window_std * noise  # (N, B, W, S)
             z, integral = z_window[..., -1, :], self.integral(z_window, valid)
         obs_ll = eq.diag_gaussian_log_prob(obs, self.decoder(z), eq.positive_std(self.decoder_raw_std, self.floor))

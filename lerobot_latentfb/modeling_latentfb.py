@@ -64,6 +64,16 @@ class LatentFB(nn.Module):
         obs, trunk_input = self.observation(obs, batch)
         return obs, self.backbone(trunk_input)
 
+    def forward(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> tuple[Tensor, dict[str, Tensor]]:
+        """The training loss on a checked batch: per-sample loss (B,) and per-sample terms (`SkillHead.loss`,
+        `BCHead.loss`), with the head's ε `noise` when the caller draws it. Pure: no `.item()`, no data-dependent
+        branch, so `torch.func` can vectorise it over a stack of models (`seed_batched`)."""
+        obs, h = self.features(batch)
+        valid = (self.window_valid(batch),) if self.config.controller == "pi" else ()
+        if not self.config.has_skills:
+            return self.head.loss(h, obs, batch[ACTION])
+        return self.head.loss(h, obs, batch[ACTION], *valid, noise=noise)
+
     def act(
         self,
         batch: dict[str, Tensor],
@@ -345,13 +355,11 @@ class LatentFBPolicy(PreTrainedPolicy):
         self._check_batch(batch, need_action=True, history=self.config.window_steps > 1)
         if self.training:
             self.training_forwards += 1
-        obs, h = self.model.features(batch)
-        valid = (self.model.window_valid(batch),) if self.config.controller == "pi" else ()
-        per_sample, terms = self.model.head.loss(h, obs, batch[ACTION], *valid)
+        per_sample, terms = self.model(batch)
         info = {name: value.mean().item() for name, value in terms.items()}
         reads = self.config.has_skills and self.config.switch_miss_warning
         if self.training and reads and self.training_forwards % SWITCH_CHECK_EVERY == 0:
-            self._read_switching(h, batch[ACTION], *valid)
+            self._read_switching(batch)
         if self.training and self.switch_miss is not None:  # every step: LeRobot's log line shows each step's info
             info["switch_miss"] = self.switch_miss
         loss = per_sample.mean()
@@ -362,9 +370,10 @@ class LatentFBPolicy(PreTrainedPolicy):
         return loss, info
 
     @torch.no_grad()
-    def _read_switching(self, h: Tensor, action: Tensor, *valid: Tensor) -> None:
+    def _read_switching(self, batch: dict[str, Tensor]) -> None:
         """The batch's share where p(δ|μ(o)) and q(δ|μ(o),u) pick different skills, into its running mean."""
-        inference = self.model.head.infer(h.detach(), action, False, *valid)
+        valid = (self.model.window_valid(batch),) if self.config.controller == "pi" else ()
+        inference = self.model.head.infer(self.model.features(batch)[1], batch[ACTION], False, *valid)
         miss = (inference.skill_prior.argmax(-1) != inference.skill_posterior.argmax(-1)).float().mean().item()
         previous = self.switch_miss
         self.switch_miss = miss if previous is None else SWITCH_MISS_DECAY * previous + (1 - SWITCH_MISS_DECAY) * miss

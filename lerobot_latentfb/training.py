@@ -18,7 +18,7 @@ import json
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import torch
@@ -145,6 +145,58 @@ def save(policy: PreTrainedPolicy, preprocess, postprocess, out: Path) -> Path:
     return out
 
 
+@dataclass
+class PlateauWatch:
+    """One run's learning curve and `Plateau` bookkeeping: `train_in_memory` keeps one, `seed_batched` one per member.
+
+    `keep_from_min_steps`: only evaluations at step ≥ min_steps may be kept (see `train_in_memory`)."""
+
+    plateau: Plateau | None
+    keep_from_min_steps: bool = False
+    log: list[dict] = field(default_factory=list)
+    best: dict[str, float] = field(default_factory=lambda: {"val_loss": math.inf, "val_action_mse": math.inf})
+    since: int = 0  # evaluations without improvement
+    stopped: int | None = None  # the plateau's step; None: fixed budget, or not (yet) reached
+    best_state: dict[str, torch.Tensor] | None = None  # the kept weights
+    best_step: int = 0
+    kept_mse: float = math.inf
+
+    def record(self, row: dict, state: Callable[[], dict[str, torch.Tensor]]) -> bool:
+        """Log one evaluation's `row`; keep `state()` when its held-out action error is the best so far; True once the
+        plateau is reached (neither held-out value improved by rel_tol for `patience` evaluations, from min_steps)."""
+        self.log.append(row)
+        plateau = self.plateau
+        if plateau is None:
+            return False
+        improved_loss = row["val_loss"] < self.best["val_loss"] - plateau.rel_tol * max(abs(self.best["val_loss"]), 1)
+        improved_action = row["val_action_mse"] < self.best["val_action_mse"] * (1 - plateau.rel_tol)
+        self.best["val_loss"] = min(self.best["val_loss"], row["val_loss"])
+        self.best["val_action_mse"] = min(self.best["val_action_mse"], row["val_action_mse"])
+        candidate = row["step"] >= plateau.min_steps or not self.keep_from_min_steps
+        if candidate and row["val_action_mse"] < self.kept_mse:
+            self.kept_mse, self.best_state, self.best_step = row["val_action_mse"], copy.deepcopy(state()), row["step"]
+        self.since = 0 if improved_loss or improved_action else self.since + 1
+        if self.since >= plateau.patience and row["step"] >= plateau.min_steps:
+            self.stopped = row["step"]
+        return self.stopped is not None
+
+    def finish(self, policy: PreTrainedPolicy, preprocess, postprocess, output_dir: Path, settings: dict) -> Path:
+        """Load the kept weights into `policy`, save it as `output_dir/pretrained_model` and write the learning curve
+        and `settings` (with the steps run, the plateau's and the kept step) to `output_dir/training_log.json`."""
+        if self.best_state is not None:
+            policy.load_state_dict(self.best_state)
+        out = save(policy, preprocess, postprocess, output_dir / "pretrained_model")
+        settings = {
+            "steps": self.log[-1]["step"],
+            **settings,
+            "plateau": asdict(self.plateau) if self.plateau else None,
+            "plateau_step": self.stopped,  # None: fixed budget, or the cap was hit before a plateau
+            "kept_step": self.best_step if self.best_state is not None else self.log[-1]["step"],
+        }
+        (output_dir / "training_log.json").write_text(json.dumps({"settings": settings, "log": self.log}, indent=2))
+        return out
+
+
 def train_in_memory(
     config: PreTrainedConfig,
     dataset: LeRobotDataset,
@@ -172,13 +224,10 @@ def train_in_memory(
     """
     torch.manual_seed(seed)
     started = time.perf_counter()
-    features = dataset_to_policy_features(dataset.meta.features)
-    config.input_features = {k: f for k, f in features.items() if k.startswith("observation.")}
-    config.output_features = {"action": features["action"]}
+    set_features(config, dataset)
     setup = latentfb_setup if isinstance(config, LatentFBConfig) else lerobot_setup
     policy, preprocess, postprocess, frames, val, metrics = setup(config, dataset, val_dataset)
-    if plateau is not None and val is None:
-        raise LatentFBError("val_dataset", "held-out demos to detect the plateau", "None", "pass val_dataset")
+    check_plateau(plateau, val)
     max_steps = plateau.max_steps if plateau else steps
     every = plateau.eval_every if plateau else max(1, steps // 10)
     n = len(frames["action"])
@@ -187,8 +236,7 @@ def train_in_memory(
     scheduler_cfg = config.get_scheduler_preset()  # Diffusion's warm-up and cosine decay (latentfb, ACT: none)
     scheduler = scheduler_cfg.build(optimizer, max_steps) if scheduler_cfg is not None else None
     policy.train()
-    log, best, since, stopped = [], {"val_loss": math.inf, "val_action_mse": math.inf}, 0, None
-    best_state, best_step, kept_mse = None, 0, math.inf
+    watch = PlateauWatch(plateau, keep_from_min_steps)
     name = getattr(config, "head", config.type)
     for step in tqdm(range(1, max_steps + 1), desc=f"train {name}", disable=not progress):
         idx = torch.randint(0, n, (batch_size,))
@@ -211,33 +259,20 @@ def train_in_memory(
         info = {k: v for k, v in (info or {}).items() if isinstance(v, int | float)}  # Diffusion's is None
         row = {"step": step, "loss": loss.item(), "grad_norm": grad_norm.item(), **info,
                **(metrics(policy, val) if val else {})}  # fmt: skip
-        log.append(row)
-        if plateau is None:
-            continue
-        improved_loss = row["val_loss"] < best["val_loss"] - plateau.rel_tol * max(abs(best["val_loss"]), 1.0)
-        improved_action = row["val_action_mse"] < best["val_action_mse"] * (1 - plateau.rel_tol)
-        best["val_loss"] = min(best["val_loss"], row["val_loss"])
-        best["val_action_mse"] = min(best["val_action_mse"], row["val_action_mse"])
-        candidate = step >= plateau.min_steps or not keep_from_min_steps
-        if candidate and row["val_action_mse"] < kept_mse:
-            kept_mse, best_state, best_step = row["val_action_mse"], copy.deepcopy(policy.state_dict()), step
-        since = 0 if improved_loss or improved_action else since + 1
-        if since >= plateau.patience and step >= plateau.min_steps:
-            stopped = step
+        if watch.record(row, policy.state_dict):
             break
-    if best_state is not None:
-        policy.load_state_dict(best_state)
-    out = save(policy, preprocess, postprocess, output_dir / "pretrained_model")
-    settings = {
-        "steps": log[-1]["step"],
-        "batch_size": batch_size,
-        "seed": seed,
-        "frames": n,
-        "episodes": dataset.num_episodes,
-        "plateau": asdict(plateau) if plateau else None,
-        "plateau_step": stopped,  # None: fixed budget, or the cap was hit before a plateau
-        "kept_step": best_step if best_state is not None else log[-1]["step"],
-        "wall_seconds": time.perf_counter() - started,  # setup and training, on this machine and its load
-    }
-    (output_dir / "training_log.json").write_text(json.dumps({"settings": settings, "log": log}, indent=2))
-    return out
+    settings = {"batch_size": batch_size, "seed": seed, "frames": n, "episodes": dataset.num_episodes}
+    settings["wall_seconds"] = time.perf_counter() - started  # setup and training, on this machine and its load
+    return watch.finish(policy, preprocess, postprocess, output_dir, settings)
+
+
+def set_features(config: PreTrainedConfig, dataset: LeRobotDataset) -> None:
+    """The policy's input and output features from the dataset's, as lerobot-train sets them."""
+    features = dataset_to_policy_features(dataset.meta.features)
+    config.input_features = {k: f for k, f in features.items() if k.startswith("observation.")}
+    config.output_features = {"action": features["action"]}
+
+
+def check_plateau(plateau: Plateau | None, val: dict | None) -> None:
+    if plateau is not None and val is None:
+        raise LatentFBError("val_dataset", "held-out demos to detect the plateau", "None", "pass val_dataset")

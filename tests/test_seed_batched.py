@@ -1,0 +1,123 @@
+"""seed_batched: K training seeds in one vectorised run, each member as if trained alone (`train_in_memory`) with its
+seed, up to float summation order (batched vs single GEMMs); its own plateau, its own checkpoint."""
+
+import json
+import logging
+from pathlib import Path
+
+import pytest
+import torch
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.policies.factory import make_pre_post_processors
+from safetensors.torch import load_file
+
+from lerobot_latentfb import LatentFBConfig
+from lerobot_latentfb.errors import LatentFBError
+from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
+from lerobot_latentfb.seed_batched import seed_batched, why_not_batched
+from lerobot_latentfb.training import Plateau, train_in_memory
+
+SEEDS = [0, 1, 2]
+REL = 1e-4  # the issue's: weights within 1e-4 (relative) after 20 steps
+
+
+def config(head: str = "latentfb", **overrides) -> LatentFBConfig:
+    return LatentFBConfig(head=head, n_skills=3, latent_dim=4, hidden_dims=(16,), device="cpu", **overrides)
+
+
+def both(dataset, tmp_path: Path, make_config, steps: int = 20, **kwargs) -> tuple[list[Path], list[Path]]:
+    """Each seed trained alone, and all of them seed-batched: their pretrained_model folders."""
+    alone = [train_in_memory(make_config(), dataset, steps, 16, s, tmp_path / f"alone{s}", False, **kwargs)
+             for s in SEEDS]  # fmt: skip
+    batched = seed_batched(make_config(), dataset, steps, 16, SEEDS, [tmp_path / f"batched{s}" for s in SEEDS], False,
+                           **kwargs)  # fmt: skip
+    return alone, batched
+
+
+def relative_gap(a: Path, b: Path) -> float:
+    x, y = ({k: v.double() for k, v in load_file(c / "model.safetensors").items()} for c in (a, b))
+    assert x.keys() == y.keys()
+    return max(((x[k] - y[k]).abs().max() / x[k].abs().max().clamp_min(1e-12)).item() for k in x)
+
+
+def log(ckpt: Path) -> dict:
+    return json.loads((ckpt.parent / "training_log.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def dataset(switching_dataset):
+    return LeRobotDataset("local/switching", root=switching_dataset)
+
+
+@pytest.mark.parametrize(("head", "controller"), [("latentfb", "p"), ("mdn_fb", "p"), ("mdn", "p"), ("bc", "p"),
+                                                  ("latentfb", "pi"), ("mdn_fb", "pi")])  # fmt: skip
+def test_every_member_is_its_seed_trained_alone(dataset, tmp_path, head, controller):
+    extra = {"controller": controller} if controller == "pi" else {}
+    alone, batched = both(dataset, tmp_path, lambda: config(head, **extra))
+    for a, b in zip(alone, batched, strict=True):
+        assert relative_gap(a, b) < REL
+        assert log(b)["log"][-1]["loss"] == pytest.approx(log(a)["log"][-1]["loss"], rel=1e-4)
+        assert log(b)["settings"]["seed_batched"] == len(SEEDS)
+    assert relative_gap(alone[0], alone[1]) > 0.01  # the seeds differ: the check above can fail
+    policy = LatentFBPolicy.from_pretrained(batched[1])  # an ordinary checkpoint, as LeRobot's factory loads it
+    pre, post = make_pre_post_processors(policy.config, pretrained_path=str(batched[1]))
+    action = post(policy.select_action(pre({"observation.state": torch.zeros(2)})))
+    assert action.shape == (1, 2) and torch.isfinite(action).all()
+
+
+def test_members_stop_at_their_own_plateau_and_keep_their_own_weights(dataset, tmp_path, val_dataset):
+    """The same plateau steps, kept steps and held-out curves as alone, though the members stop at different steps
+    (a stopped member leaves the stack, the others go on with their Adam state)."""
+    plateau = Plateau(eval_every=10, patience=1, min_steps=20, max_steps=300, rel_tol=0.05)
+    alone, batched = both(dataset, tmp_path, config, val_dataset=val_dataset, plateau=plateau)
+    stops = [log(a)["settings"]["plateau_step"] for a in alone]
+    assert len(set(stops)) > 1 and all(stops), stops  # the test needs members that stop apart
+    for a, b in zip(alone, batched, strict=True):
+        assert log(b)["settings"]["plateau_step"] == log(a)["settings"]["plateau_step"]
+        assert log(b)["settings"]["kept_step"] == log(a)["settings"]["kept_step"]
+        curve = lambda ckpt: [row["val_loss"] for row in log(ckpt)["log"]]  # noqa: E731
+        assert curve(b) == pytest.approx(curve(a), rel=1e-4)
+        assert relative_gap(a, b) < REL
+
+
+@pytest.fixture(scope="module")
+def val_dataset(switching_dataset):
+    return LeRobotDataset("local/switching", root=switching_dataset, episodes=list(range(15, 20)))
+
+
+@pytest.mark.slow
+def test_held_out_curves_agree_over_2000_steps(dataset, val_dataset, tmp_path):
+    """The issue's long check: summation-order differences do not grow into a different model."""
+    alone, batched = both(dataset, tmp_path, config, steps=2000, val_dataset=val_dataset)
+    for a, b in zip(alone, batched, strict=True):
+        for row_a, row_b in zip(log(a)["log"], log(b)["log"], strict=True):
+            assert row_b["val_loss"] == pytest.approx(row_a["val_loss"], rel=0.01), (row_a["step"], row_a, row_b)
+
+
+def test_a_non_finite_loss_stops_the_run_before_its_update_as_alone(dataset, tmp_path):
+    """An lr that diverges: the same error, at the same step, as the seed trained alone; nothing is written."""
+    make = lambda: config("mdn", optimizer_lr=1e4, action_std_floor=1e-6)  # noqa: E731
+    with pytest.raises(LatentFBError, match="a finite loss") as alone:
+        train_in_memory(make(), dataset, 200, 16, SEEDS[0], tmp_path / "alone", False)
+    with pytest.raises(LatentFBError, match="a finite loss") as batched:
+        seed_batched(make(), dataset, 200, 16, SEEDS, [tmp_path / f"b{s}" for s in SEEDS], False)
+    step = lambda error: str(error.value).split("at training step ")[1].split(" ")[0]  # noqa: E731
+    assert step(batched) == step(alone)
+    assert not any((tmp_path / f"b{s}").exists() for s in SEEDS)
+
+
+def test_what_cannot_be_vectorised_trains_one_seed_at_a_time_and_says_so(dataset, tmp_path, caplog):
+    make = lambda: config(goal_init="kmeans")  # noqa: E731
+    assert "goal_init=kmeans" in why_not_batched(make())
+    assert why_not_batched(config()) is None and why_not_batched(config("bc")) is None
+    with caplog.at_level(logging.INFO):
+        alone, batched = both(dataset, tmp_path, make, steps=5)
+    assert any("one seed at a time" in r.getMessage() and "kmeans" in r.getMessage() for r in caplog.records)
+    assert all(relative_gap(a, b) == 0.0 for a, b in zip(alone, batched, strict=True))
+
+
+def test_seeds_and_output_dirs_must_pair_up(dataset, tmp_path):
+    with pytest.raises(LatentFBError, match="seeds.*one output_dir each"):
+        seed_batched(config(), dataset, 5, 16, [0, 1], [tmp_path / "a"], False)
+    with pytest.raises(LatentFBError, match="seeds.*distinct"):
+        seed_batched(config(), dataset, 5, 16, [0, 0], [tmp_path / "a", tmp_path / "b"], False)
