@@ -16,7 +16,7 @@ are re-stacked with their Adam state), and each member is written as an ordinary
 What cannot be vectorised trains one seed at a time through `train_in_memory` (`why_not_batched` says why, in one line):
 LeRobot's own policy types, cameras and task strings (their inputs are not one tensor per frame), k-means goals (a
 data-dependent first step), skill pruning, the KL warm-up (step-counting buffers), the moving average of the weights and
-learning-rate schedules.
+learning-rate schedules. `benchmarks/jobs.train_all` groups its jobs into such runs.
 """
 
 import logging
@@ -39,6 +39,7 @@ from lerobot_latentfb.training import (
     check_plateau,
     held_out_metrics,
     latentfb_setup,
+    save,
     set_features,
     train_in_memory,
 )
@@ -131,6 +132,7 @@ def seed_batched(
     val_dataset: LeRobotDataset | None = None,
     plateau: Plateau | None = None,
     keep_from_min_steps: bool = False,
+    snapshot_every: int = 0,
     bf16: bool = False,
 ) -> list[Path]:
     """Train `config` once per seed in `seeds`, as `train_in_memory(config, dataset, steps, batch_size, seed,
@@ -144,7 +146,7 @@ def seed_batched(
         raise LatentFBError("seeds", "distinct seeds, one output_dir each", f"{len(seeds)} seeds {seeds}, "
                             f"{len(output_dirs)} output_dirs", "pass one output_dir per seed")  # fmt: skip
     kwargs = {"progress": progress, "val_dataset": val_dataset, "plateau": plateau,
-              "keep_from_min_steps": keep_from_min_steps}  # fmt: skip
+              "keep_from_min_steps": keep_from_min_steps, "snapshot_every": snapshot_every}  # fmt: skip
     reason = why_not_batched(config)
     if reason is not None or len(seeds) == 1:
         if reason is not None:
@@ -202,6 +204,10 @@ def seed_batched(
         for name, param in members.params.items():
             param.grad = grads[name]
         members.optimizer.step()
+        if snapshot_every and step % snapshot_every == 0:
+            for row, member in enumerate(members.live):
+                policies[member].load_state_dict(members.member_state(row))
+                save(policies[member], preprocess, postprocess, output_dirs[member] / "snapshots" / f"step_{step}")
         if step % every and step != max_steps:
             continue
         stopped = []

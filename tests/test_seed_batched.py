@@ -3,6 +3,7 @@ seed, up to float summation order (batched vs single GEMMs); its own plateau, it
 
 import json
 import logging
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -12,6 +13,7 @@ from lerobot.policies.factory import make_pre_post_processors
 from safetensors.torch import load_file
 
 from lerobot_latentfb import LatentFBConfig
+from lerobot_latentfb.benchmarks.jobs import TrainJob, reusable, seed_groups, train, train_all
 from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.modeling_latentfb import LatentFBPolicy
 from lerobot_latentfb.seed_batched import seed_batched, why_not_batched
@@ -121,3 +123,36 @@ def test_seeds_and_output_dirs_must_pair_up(dataset, tmp_path):
         seed_batched(config(), dataset, 5, 16, [0, 1], [tmp_path / "a"], False)
     with pytest.raises(LatentFBError, match="seeds.*distinct"):
         seed_batched(config(), dataset, 5, 16, [0, 0], [tmp_path / "a", tmp_path / "b"], False)
+
+
+def test_snapshots_are_those_of_the_seed_trained_alone(dataset, tmp_path):
+    alone, batched = both(dataset, tmp_path, config, steps=6, snapshot_every=3)
+    for a, b in zip(alone, batched, strict=True):
+        for step in ("step_3", "step_6"):
+            assert relative_gap(a.parent / "snapshots" / step, b.parent / "snapshots" / step) < REL
+
+
+def job(switching_dataset: Path, out: Path, seed: int, head: str = "latentfb") -> TrainJob:
+    settings = {"n_skills": 3, "latent_dim": 4, "hidden_dims": (16,), "device": "cpu"}
+    return TrainJob(head, settings, "local/switching", switching_dataset, out / f"{head}_s{seed}", seed, 16, steps=5)
+
+
+def test_train_all_batches_the_seeds_of_one_configuration(switching_dataset, tmp_path):
+    """Jobs that differ only in seed share a seed-batched run, split so that every worker trains; the others train
+    alone; each member's folder is what `train` writes, and a rerun reuses it."""
+    jobs = [job(switching_dataset, tmp_path, s) for s in (0, 1, 2)] + [job(switching_dataset, tmp_path, 0, "bc")]
+    jobs.append(replace(jobs[0], steps=6, out=tmp_path / "longer"))  # another budget: another configuration
+    assert seed_groups(jobs, workers=1) == [[0, 1, 2], [3], [4]]
+    assert seed_groups(jobs, workers=2) == [[0, 2], [1], [3], [4]]
+    assert seed_groups([replace(jobs[0], seed=s, out=tmp_path / str(s)) for s in range(20)], 2) == [
+        list(range(g, 20, 3)) for g in range(3)]  # fmt: skip
+    paths = train_all(jobs, workers=1, launcher="local")
+    assert paths == [j.checkpoint for j in jobs]
+    batched = [log(p)["settings"].get("seed_batched") for p in paths]
+    assert batched == [3, 3, 3, None, None]
+    alone = train(replace(jobs[1], out=tmp_path / "alone"))
+    assert relative_gap(alone, paths[1]) < REL
+    assert all(reusable(j) for j in jobs)
+    stamps = [(p / "model.safetensors").stat().st_mtime_ns for p in paths]
+    train_all(jobs, workers=1, launcher="local")
+    assert [(p / "model.safetensors").stat().st_mtime_ns for p in paths] == stamps

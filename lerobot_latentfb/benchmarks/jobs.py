@@ -1,7 +1,8 @@
 """The jobs every benchmark runs, and where they run.
 
 - `collect_demos`: scripted-expert demos of an env into a LeRobotDataset, kept once written;
-- `train`: one model (`TrainJob`) trained in memory, to a fixed budget or to its held-out plateau;
+- `train`: one model (`TrainJob`) trained in memory, to a fixed budget or to its held-out plateau; `train_all` trains
+  the jobs of one configuration that differ only in seed as one seed-batched run (`seed_batched`);
 - `robustness`: one cached robustness sweep (`evaluate_robustness`), reused only for the checkpoints it was made
   from (`cached_sweep`);
 - `skill_table`: one skill model's Table III statistics on held-out demos;
@@ -13,6 +14,7 @@ finished job left, so a killed benchmark resumes without redoing work and a half
 
 import hashlib
 import json
+import math
 import multiprocessing as mp
 import os
 import shutil
@@ -44,6 +46,7 @@ from lerobot_latentfb.evaluation.robustness import evaluate_robustness
 from lerobot_latentfb.evaluation.selection import best, run_checkpoints
 from lerobot_latentfb.frames import frame_order, numpy_columns
 from lerobot_latentfb.reports.skill_report import skill_summary
+from lerobot_latentfb.seed_batched import seed_batched, why_not_batched
 from lerobot_latentfb.training import Plateau, train_in_memory
 
 LAUNCHERS = ("local", "ray")
@@ -179,23 +182,74 @@ def reusable(job: TrainJob) -> bool:
 def train(job: TrainJob) -> Path:
     """Train one model (`training.train_in_memory`, one torch thread) unless `reusable`; returns its
     pretrained_model folder."""
-    if reusable(job):
-        return job.checkpoint
-    torch.set_num_threads(1)
-    datasets.disable_progress_bars()
-    train_set = LeRobotDataset(job.repo_id, root=job.root, episodes=job.episodes)
-    val_set = None
-    if job.plateau is not None or job.val_root is not None:  # a fixed budget with held-out demos logs their error
-        val_set = LeRobotDataset(job.repo_id, root=job.val_root or job.root, episodes=job.val_episodes)
-    tmp = job.out.with_name(job.out.name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    train_in_memory(job_config(job), train_set, job.steps, job.batch_size, job.seed, tmp, job.progress, val_set,
-                    job.plateau, keep_from_min_steps=job.keep_from_min_steps,
-                    snapshot_every=job.snapshot_every)  # fmt: skip
-    (tmp / JOB_FILE).write_text(json.dumps(job.describe(), indent=1))
-    shutil.rmtree(job.out, ignore_errors=True)
-    tmp.rename(job.out)
-    return job.checkpoint
+    return train_group([job])[0]
+
+
+def train_group(jobs: list[TrainJob]) -> list[Path]:
+    """Train every job of `jobs` (one configuration, differing only in seed and out: `group_key`) that is not
+    `reusable`, as one seed-batched run (`seed_batched`: alone when one is left), one torch thread; returns their
+    pretrained_model folders. Each member's folder, training_log.json and job.json are those `train` writes."""
+    todo = [job for job in jobs if not reusable(job)]
+    if todo:
+        torch.set_num_threads(1)
+        datasets.disable_progress_bars()
+        job = todo[0]
+        train_set = LeRobotDataset(job.repo_id, root=job.root, episodes=job.episodes)
+        val_set = None
+        if job.plateau is not None or job.val_root is not None:  # a fixed budget with held-out demos logs their error
+            val_set = LeRobotDataset(job.repo_id, root=job.val_root or job.root, episodes=job.val_episodes)
+        tmps = [j.out.with_name(j.out.name + ".tmp") for j in todo]
+        for tmp in tmps:
+            shutil.rmtree(tmp, ignore_errors=True)
+        settings = {"val_dataset": val_set, "plateau": job.plateau, "keep_from_min_steps": job.keep_from_min_steps,
+                    "snapshot_every": job.snapshot_every}  # fmt: skip
+        if len(todo) == 1:
+            train_in_memory(job_config(job), train_set, job.steps, job.batch_size, job.seed, tmps[0], job.progress,
+                            **settings)  # fmt: skip
+        else:
+            seed_batched(job_config(job), train_set, job.steps, job.batch_size, [j.seed for j in todo], tmps,
+                         job.progress, **settings)  # fmt: skip
+        for j, tmp in zip(todo, tmps, strict=True):
+            (tmp / JOB_FILE).write_text(json.dumps(j.describe(), indent=1))
+            shutil.rmtree(j.out, ignore_errors=True)
+            tmp.rename(j.out)
+    return [job.checkpoint for job in jobs]
+
+
+SEED_GROUP = 8  # at most this many seeds per seed-batched run (benchmarks/throughput: a member's rate levels off there)
+
+
+def group_key(job: TrainJob) -> str | None:
+    """Jobs with the same key differ only in seed (and where they go): one seed-batched run trains them. None: this
+    job trains alone (LeRobot's policy types, a live progress bar, or a config `why_not_batched` refuses)."""
+    if job.policy_type != "latentfb" or job.progress or why_not_batched(job_config(job)) is not None:
+        return None
+    return json.dumps({k: v for k, v in job.describe().items() if k != "seed"}, sort_keys=True)
+
+
+def seed_groups(jobs: list[TrainJob], workers: int) -> list[list[int]]:
+    """The jobs' indices in groups: those of one `group_key` in ⌈n / SEED_GROUP⌉ groups of near-equal size, or in as
+    many as there are workers (and jobs), so no worker idles while another trains a large group."""
+    keys: dict[str | None, list[int]] = {}
+    for i, job in enumerate(jobs):
+        keys.setdefault(group_key(job), []).append(i)
+    groups = [[i] for i in keys.pop(None, [])]
+    for members in keys.values():
+        n = max(math.ceil(len(members) / SEED_GROUP), min(len(members), workers))
+        groups += [members[g::n] for g in range(n)]
+    return sorted(groups)
+
+
+def train_all(jobs: list[TrainJob], workers: int, launcher: str, desc: str = "training") -> list[Path]:
+    """`train` every job (`run_jobs`), those of one configuration seed-batched (`seed_groups`); their checkpoints in
+    job order."""
+    groups = seed_groups(jobs, workers)
+    done = run_jobs(train_group, [([jobs[i] for i in group],) for group in groups], workers, launcher, desc)
+    paths: list[Path] = [Path()] * len(jobs)
+    for group, checkpoints in zip(groups, done, strict=True):
+        for i, checkpoint in zip(group, checkpoints, strict=True):
+            paths[i] = checkpoint
+    return paths
 
 
 def training_log(run_dir: Path) -> dict[str, Any]:
@@ -213,11 +267,6 @@ def training_summary(run_dir: Path) -> dict[str, Any]:
     log = json.loads((run_dir / "training_log.json").read_text())
     curve = [{k: row[k] for k in ("step", "loss", "val_loss", "val_action_mse")} for row in log["log"]]
     return {**{k: log["settings"][k] for k in ("steps", "plateau_step", "kept_step", "episodes")}, "curve": curve}
-
-
-def train_all(jobs: list[TrainJob], workers: int, launcher: str, desc: str = "training") -> list[Path]:
-    """`train` every job (`run_jobs`); their checkpoints in job order."""
-    return run_jobs(train, [(job,) for job in jobs], workers, launcher, desc)
 
 
 def robustness(paths: list[Path], names: list[str], env: EnvConfig, scales: tuple[float, ...], seed: int,
