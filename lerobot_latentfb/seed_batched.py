@@ -158,7 +158,10 @@ def seed_batched(
     policies, generators = [], []
     for seed in seeds:  # each member's initial weights and random stream, as train_in_memory's with that seed
         torch.manual_seed(seed)
-        policy, preprocess, postprocess, frames, val, _ = latentfb_setup(config, dataset, val_dataset)
+        if not policies:  # the processors and frames once (building them draws no random numbers)
+            policy, preprocess, postprocess, frames, val, _ = latentfb_setup(config, dataset, val_dataset)
+        else:
+            policy = LatentFBPolicy(config, dataset_meta=dataset.meta)  # as latentfb_setup builds it
         generator = torch.Generator()
         generator.set_state(torch.get_rng_state())
         policies.append(policy.train())
