@@ -21,6 +21,7 @@ learning-rate schedules. `benchmarks/jobs.train_all` groups its jobs into such r
 
 import logging
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -134,6 +135,7 @@ def seed_batched(
     keep_from_min_steps: bool = False,
     snapshot_every: int = 0,
     bf16: bool = False,
+    on_done: Callable[[int], None] | None = None,
 ) -> list[Path]:
     """Train `config` once per seed in `seeds`, as `train_in_memory(config, dataset, steps, batch_size, seed,
     output_dir, ...)` would, vectorised over the seeds; returns each member's `output_dir/pretrained_model`.
@@ -141,7 +143,9 @@ def seed_batched(
     A configuration `why_not_batched` refuses trains one seed at a time through `train_in_memory` (one log line says
     so). The members share one process: each training_log.json's wall_seconds is the whole group's. `bf16`: the
     forward and backward GEMMs in bfloat16 (CPU autocast; not in the paper, a speed option `benchmarks/throughput.py`
-    measures, with its effect on the models); off, the members are float32 and agree with `train_in_memory`."""
+    measures, with its effect on the models); off, the members are float32 and agree with `train_in_memory`.
+    Each member is written as soon as it stops, then `on_done(its index)` runs (a killed run keeps the finished ones);
+    its wall_seconds are the group's until then."""
     if len(seeds) != len(output_dirs) or len(set(seeds)) != len(seeds):
         raise LatentFBError("seeds", "distinct seeds, one output_dir each", f"{len(seeds)} seeds {seeds}, "
                             f"{len(output_dirs)} output_dirs", "pass one output_dir per seed")  # fmt: skip
@@ -151,8 +155,12 @@ def seed_batched(
     if reason is not None or len(seeds) == 1:
         if reason is not None:
             logging.info(f"seed_batched: one seed at a time ({reason})")
-        pairs = zip(seeds, output_dirs, strict=True)
-        return [train_in_memory(config, dataset, steps, batch_size, s, d, **kwargs) for s, d in pairs]
+        outs = []
+        for member, (seed, output_dir) in enumerate(zip(seeds, output_dirs, strict=True)):
+            outs.append(train_in_memory(config, dataset, steps, batch_size, seed, output_dir, **kwargs))
+            if on_done is not None:
+                on_done(member)
+        return outs
     started = time.perf_counter()
     set_features(config, dataset)
     policies, generators = [], []
@@ -214,23 +222,24 @@ def seed_batched(
         if step % every and step != max_steps:
             continue
         stopped = []
+        last = step == max_steps
         for row, member in enumerate(members.live):
             policy = policies[member]
             policy.load_state_dict(members.member_state(row))
             info = {k: v[row].mean().item() for k, v in terms.items()}
             entry = {"step": step, "loss": loss[row].item(), "grad_norm": norms[row].item(), **info,
                      **(held_out_metrics(policy, val) if val else {})}  # fmt: skip
-            if watches[member].record(entry, policy.state_dict):
+            if watches[member].record(entry, policy.state_dict) or last:
                 stopped.append(member)
-        if stopped and len(stopped) == len(members.live):
+                settings = {"batch_size": batch_size, "seed": seeds[member], "frames": n,
+                            "episodes": dataset.num_episodes, "wall_seconds": time.perf_counter() - started,
+                            "seed_batched": len(seeds), "bf16": bf16}  # fmt: skip
+                watches[member].finish(policy, preprocess, postprocess, output_dirs[member], settings)
+                if on_done is not None:
+                    on_done(member)
+        if len(stopped) == len(members.live):
             break
         if stopped:
             members.drop(stopped)
     bar.close()
-    wall = time.perf_counter() - started
-    outs = []
-    for member, (seed, output_dir) in enumerate(zip(seeds, output_dirs, strict=True)):
-        settings = {"batch_size": batch_size, "seed": seed, "frames": n, "episodes": dataset.num_episodes,
-                    "wall_seconds": wall, "seed_batched": len(seeds), "bf16": bf16}  # fmt: skip
-        outs.append(watches[member].finish(policies[member], preprocess, postprocess, output_dir, settings))
-    return outs
+    return [output_dir / "pretrained_model" for output_dir in output_dirs]

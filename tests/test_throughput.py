@@ -1,12 +1,13 @@
-"""`latentfb-bench --benchmark=throughput`: the evaluation profile end to end on its tiny preset, every bucket's entry
-points found in the profile (a renamed function would silently read 0), and the report's reading of the shares."""
+"""`latentfb-bench --benchmark=throughput`: the evaluation profile and the training rates end to end on their tiny
+presets, every bucket's entry points found in the profile (a renamed function would silently read 0), and the
+report's reading of the shares."""
 
 import json
 from pathlib import Path
 
 import pytest
 
-from lerobot_latentfb.benchmarks.throughput import BUCKETS, POLICY_THRESHOLD, write_report
+from lerobot_latentfb.benchmarks.throughput import BUCKETS, POLICY_THRESHOLD, PRESETS, write_report
 from lerobot_latentfb.scripts.bench import main
 
 
@@ -34,3 +35,21 @@ def test_the_report_says_whether_batching_checkpoints_pays(tmp_path: Path):
         line = next(x for x in path.read_text().splitlines() if x.startswith("The policy's"))
         assert (": batch them" in line) == pays and f"the {100 * POLICY_THRESHOLD:.0f}%" in line
         assert f"The largest bucket is {'policy (select_action)' if pays else 'env step'}" in line
+
+
+@pytest.mark.slow
+def test_the_tiny_training_preset_measures_every_row_in_fresh_processes(tmp_path, capsys):
+    """Alone, seed-batched fp32 and bf16, and both cores (the 2-worker pool against two seed-batched processes), on
+    real FetchPush DART demos; the report reads each rate against one model alone and against the pool."""
+    main(["--benchmark=throughput", "--preset=training_tiny", f"--output_dir={tmp_path}", f"--work_dir={tmp_path}/w"])
+    result = json.loads((tmp_path / "results.json").read_text())
+    s = PRESETS["training_tiny"]
+    kinds = [(r["members"], r["bf16"], r["processes"]) for r in result["rows"]]
+    assert kinds == [(0, False, 1), *[(k, False, 1) for k in s["members"]], *[(k, True, 1) for k in s["bf16"]],
+                     (0, False, 2), (s["both_cores"], False, 2), (s["both_cores"], True, 2)]  # fmt: skip
+    assert all(r["peak_rss_mb"] > 100 for r in result["rows"])  # a real process with torch and LeRobot loaded
+    assert result["episodes"] >= 1
+    md = (tmp_path / "RESULTS.md").read_text()
+    assert "| 2-worker pool of single models | 2 | 1 | fp32 |" in md and "| seed-batched on both cores | 2 |" in md
+    assert "× the model-steps per second of today's 2-worker pool" in md
+    capsys.readouterr()

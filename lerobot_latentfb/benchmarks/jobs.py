@@ -47,7 +47,7 @@ from lerobot_latentfb.evaluation.selection import best, run_checkpoints
 from lerobot_latentfb.frames import frame_order, numpy_columns
 from lerobot_latentfb.reports.skill_report import skill_summary
 from lerobot_latentfb.seed_batched import seed_batched, why_not_batched
-from lerobot_latentfb.training import Plateau, train_in_memory
+from lerobot_latentfb.training import Plateau
 
 LAUNCHERS = ("local", "ray")
 JOB_FILE = "job.json"  # what a finished model was trained from: a rerun reuses it only for the same job
@@ -203,16 +203,14 @@ def train_group(jobs: list[TrainJob]) -> list[Path]:
             shutil.rmtree(tmp, ignore_errors=True)
         settings = {"val_dataset": val_set, "plateau": job.plateau, "keep_from_min_steps": job.keep_from_min_steps,
                     "snapshot_every": job.snapshot_every}  # fmt: skip
-        if len(todo) == 1:
-            train_in_memory(job_config(job), train_set, job.steps, job.batch_size, job.seed, tmps[0], job.progress,
-                            **settings)  # fmt: skip
-        else:
-            seed_batched(job_config(job), train_set, job.steps, job.batch_size, [j.seed for j in todo], tmps,
-                         job.progress, **settings)  # fmt: skip
-        for j, tmp in zip(todo, tmps, strict=True):
-            (tmp / JOB_FILE).write_text(json.dumps(j.describe(), indent=1))
-            shutil.rmtree(j.out, ignore_errors=True)
-            tmp.rename(j.out)
+
+        def done(member: int) -> None:  # as soon as a member is written: a killed group keeps its finished members
+            (tmps[member] / JOB_FILE).write_text(json.dumps(todo[member].describe(), indent=1))
+            shutil.rmtree(todo[member].out, ignore_errors=True)
+            tmps[member].rename(todo[member].out)
+
+        seed_batched(job_config(job), train_set, job.steps, job.batch_size, [j.seed for j in todo], tmps, job.progress,
+                     **settings, on_done=done)  # fmt: skip
     return [job.checkpoint for job in jobs]
 
 

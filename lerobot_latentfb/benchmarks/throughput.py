@@ -163,8 +163,8 @@ def training_report(result: dict[str, Any], output_dir: Path) -> Path:
     lines = ["# Training throughput: seed-batched against one model at a time", "", *header(result),
              f"- the shipped LatentFB (C = 20) with {s['settings'] or 'no overrides'} on {result['episodes']} "
              f"FetchPush DART demos at batch {s['batch_size']}, one torch thread a process, each row in fresh "
-             f"processes; a rate is K × (S₂ − S₁) / (t₂ − t₁) over runs of S = {s['steps']} steps (set-up and saving cancel out); "
-             "memory: a process's peak RSS (`benchmarks/throughput.py`)", "",
+             f"processes; a rate is K × (S₂ − S₁) / (t₂ − t₁) over runs of S = {s['steps']} steps (set-up and saving "
+             "cancel out); memory: a process's peak RSS (`benchmarks/throughput.py`)", "",
              "| run | processes | members a process | GEMMs | model-steps / s | × one model alone | × the 2-worker "
              "pool | peak RSS a process (MB) | RSS above one model alone, per member (MB) |",
              "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
@@ -181,8 +181,8 @@ def training_report(result: dict[str, Any], output_dir: Path) -> Path:
     bf16 = next(r for r in rows if r["processes"] == 2 and r["bf16"])
     lines += ["", f"On both cores, seed-batched float32 runs give {fp32['model_steps_per_s'] / pool:.2f}× the "
               f"model-steps per second of today's 2-worker pool, and bfloat16 GEMMs "
-              f"{bf16['model_steps_per_s'] / pool:.2f}× (the issue's target: 2×). The bfloat16 rows change the numerics: they are a speed measurement, not a "
-              "default.", ""]  # fmt: skip
+              f"{bf16['model_steps_per_s'] / pool:.2f}× (the issue's target: 2×). The bfloat16 rows change the "
+              "numerics: they are a speed measurement, not a default.", ""]  # fmt: skip
     return write_lines(lines, output_dir / "RESULTS.md")
 
 
