@@ -58,7 +58,8 @@ EXECUTION_KEYS = ("sample_latent", "sample_action", "skill_persistence", "integr
 # with. `jobs.same_config` reads a missing field as this value, so adding a field whose default reproduces the old
 # behaviour keeps every cached model, while recon_cameras (added with a new default, False) does not.
 PRE_FIELD_VALUES = {"recon_cameras": True, "optimizer_grad_clip_norm": 10.0, "switcher_lr_scale": 1.0,
-                    "feedback_lr_scale": 1.0, "switcher_hidden_dims": [], "switcher_balance": 0.0}  # fmt: skip
+                    "feedback_lr_scale": 1.0, "switcher_hidden_dims": [], "switcher_balance": 0.0,
+                    "train_bf16": False}  # fmt: skip
 # Fields that change what a training run logs or says, never its weights: a cached model is reused whatever they were.
 NOT_TRAINING_FIELDS = ("switch_miss_warning",)
 
@@ -227,6 +228,10 @@ class LatentFBConfig(PreTrainedConfig):
     lr_warmup_steps: int = 0  # linear warm-up steps to η; 0 = none
     lr_decay_steps: int = 0  # cosine decay steps from η to η · lr_final_factor; 0 = constant η (the paper)
     lr_final_factor: float = 0.01  # the decayed lr as a share of η
+    # Not in the paper (numerics, not the model): the training loss's GEMMs in bfloat16 under autocast, the weights, the
+    # optimizer and every evaluation in float32. Why: on this CPU (avx512_bf16) it is the one measured route to 2× the
+    # training seeds per hour (benchmarks/throughput/training); `--preset=bf16` measures what it does to the models.
+    train_bf16: bool = False  # bf16 autocast of the training forward and backward; False = float32 (the paper's)
 
     # Hub: off by default, so training never asks for a repo id (LeRobot's default is True).
     push_to_hub: bool = False
@@ -271,6 +276,9 @@ class LatentFBConfig(PreTrainedConfig):
         if not (isinstance(self.ema_decay, int | float) and 0.0 <= self.ema_decay < 1.0):
             raise LatentFBError("policy.ema_decay", "a float in [0, 1) (0 = no moving average)", repr(self.ema_decay),
                                 "pass e.g. --policy.ema_decay=0.999, or 0 to execute the trained weights")  # fmt: skip
+        if not isinstance(self.train_bf16, bool):
+            raise LatentFBError("policy.train_bf16", "true or false", repr(self.train_bf16),
+                                "pass --policy.train_bf16=false (float32) or true")  # fmt: skip
         if not (isinstance(self.lr_final_factor, int | float) and 0.0 < self.lr_final_factor <= 1.0):
             raise LatentFBError("policy.lr_final_factor", "a share of η in (0, 1]", repr(self.lr_final_factor),
                                 "pass e.g. --policy.lr_final_factor=0.01")  # fmt: skip

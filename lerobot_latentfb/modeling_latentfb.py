@@ -67,12 +67,17 @@ class LatentFB(nn.Module):
     def forward(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> tuple[Tensor, dict[str, Tensor]]:
         """The training loss on a checked batch: per-sample loss (B,) and per-sample terms (`SkillHead.loss`,
         `BCHead.loss`), with the head's ε `noise` when the caller draws it. Pure: no `.item()`, no data-dependent
-        branch, so `torch.func` can vectorise it over a stack of models (`seed_batched`)."""
-        obs, h = self.features(batch)
-        valid = (self.window_valid(batch),) if self.config.controller == "pi" else ()
-        if not self.config.has_skills:
-            return self.head.loss(h, obs, batch[ACTION])
-        return self.head.loss(h, obs, batch[ACTION], *valid, noise=noise)
+        branch, so `torch.func` can vectorise it over a stack of models (`seed_batched`). `train_bf16`: a training
+        step's GEMMs in bfloat16 (autocast), its loss and terms back in float32; evaluations (no grad) stay float32."""
+        device = batch[ACTION].device.type
+        with torch.autocast(device, torch.bfloat16, enabled=self.config.train_bf16 and torch.is_grad_enabled()):
+            obs, h = self.features(batch)
+            valid = (self.window_valid(batch),) if self.config.controller == "pi" else ()
+            if not self.config.has_skills:
+                per_sample, terms = self.head.loss(h, obs, batch[ACTION])
+            else:
+                per_sample, terms = self.head.loss(h, obs, batch[ACTION], *valid, noise=noise)
+        return per_sample.float(), {name: value.float() for name, value in terms.items()}
 
     def act(
         self,

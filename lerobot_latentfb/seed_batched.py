@@ -65,13 +65,10 @@ def why_not_batched(config: PreTrainedConfig) -> str | None:
     return f"{', '.join(found)} cannot be vectorised over seeds" if found else None
 
 
-def member_loss(model: torch.nn.Module, params: dict, buffers: dict, batch: dict, noise: Tensor | None,
-                bf16: bool = False) -> tuple:  # fmt: skip
-    """One member's mean loss, and (its per-sample loss, per-sample terms) as the auxiliary output. `bf16`: the GEMMs
-    under CPU autocast to bfloat16 (the losses and the weights stay float32)."""
-    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-        per_sample, terms = functional_call(model, (params, buffers), (batch,), {"noise": noise})
-    return per_sample.float().mean(), (per_sample.float(), {k: v.float() for k, v in terms.items()})
+def member_loss(model: torch.nn.Module, params: dict, buffers: dict, batch: dict, noise: Tensor | None) -> tuple:
+    """One member's mean loss, and (its per-sample loss, per-sample terms) as the auxiliary output."""
+    per_sample, terms = functional_call(model, (params, buffers), (batch,), {"noise": noise})
+    return per_sample.mean(), (per_sample, terms)
 
 
 def clip_members(grads: dict[str, Tensor], max_norm: float) -> Tensor:
@@ -134,18 +131,14 @@ def seed_batched(
     plateau: Plateau | None = None,
     keep_from_min_steps: bool = False,
     snapshot_every: int = 0,
-    bf16: bool = False,
     on_done: Callable[[int], None] | None = None,
 ) -> list[Path]:
     """Train `config` once per seed in `seeds`, as `train_in_memory(config, dataset, steps, batch_size, seed,
     output_dir, ...)` would, vectorised over the seeds; returns each member's `output_dir/pretrained_model`.
 
     A configuration `why_not_batched` refuses trains one seed at a time through `train_in_memory` (one log line says
-    so). The members share one process: each training_log.json's wall_seconds is the whole group's. `bf16`: the
-    forward and backward GEMMs in bfloat16 (CPU autocast; not in the paper, a speed option `benchmarks/throughput.py`
-    measures, with its effect on the models); off, the members are float32 and agree with `train_in_memory`.
-    Each member is written as soon as it stops, then `on_done(its index)` runs (a killed run keeps the finished ones);
-    its wall_seconds are the group's until then."""
+    so). Each member is written as soon as it stops, then `on_done(its index)` runs (a killed run keeps the finished
+    ones); its training_log.json's wall_seconds are the whole group's until then (the members share one process)."""
     if len(seeds) != len(output_dirs) or len(set(seeds)) != len(seeds):
         raise LatentFBError("seeds", "distinct seeds, one output_dir each", f"{len(seeds)} seeds {seeds}, "
                             f"{len(output_dirs)} output_dirs", "pass one output_dir per seed")  # fmt: skip
@@ -184,9 +177,7 @@ def seed_batched(
     leading = (batch_size, *model.features(sample)[1].shape[1:-1])  # h's (B,), or (B, W) for the PI window
     shape = model.head.noise_shape(leading) if config.has_skills else None
     in_dims = (0, 0, 0, 0 if shape is not None else None)
-    step_fn = vmap(
-        grad_and_value(lambda p, b, x, e: member_loss(model, p, b, x, e, bf16), has_aux=True), in_dims=in_dims
-    )
+    step_fn = vmap(grad_and_value(lambda p, b, x, e: member_loss(model, p, b, x, e), has_aux=True), in_dims=in_dims)
     watches = [PlateauWatch(plateau, keep_from_min_steps) for _ in seeds]
     max_steps = plateau.max_steps if plateau else steps
     every = plateau.eval_every if plateau else max(1, steps // 10)
@@ -233,7 +224,7 @@ def seed_batched(
                 stopped.append(member)
                 settings = {"batch_size": batch_size, "seed": seeds[member], "frames": n,
                             "episodes": dataset.num_episodes, "wall_seconds": time.perf_counter() - started,
-                            "seed_batched": len(seeds), "bf16": bf16}  # fmt: skip
+                            "seed_batched": len(seeds)}  # fmt: skip
                 watches[member].finish(policy, preprocess, postprocess, output_dirs[member], settings)
                 if on_done is not None:
                     on_done(member)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from conftest import random_batch, small_policy
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.policies.factory import make_pre_post_processors
 from safetensors.torch import load_file
@@ -156,3 +157,29 @@ def test_train_all_batches_the_seeds_of_one_configuration(switching_dataset, tmp
     stamps = [(p / "model.safetensors").stat().st_mtime_ns for p in paths]
     train_all(jobs, workers=1, launcher="local")
     assert [(p / "model.safetensors").stat().st_mtime_ns for p in paths] == stamps
+
+
+def test_train_bf16_runs_the_training_gemms_in_bfloat16_and_evaluates_in_float32(dataset, tmp_path):
+    """A training step's loss under bf16 autocast differs from float32's by bf16's rounding; a no-grad evaluation is
+    float32's exactly; a seed-batched bf16 member stays near its seed trained alone in bf16 (both round the GEMMs)."""
+    policy, batch = small_policy(), random_batch(32)
+    torch.manual_seed(1)
+    fp32 = policy.forward(batch)[0]
+    policy.config.train_bf16 = True
+    torch.manual_seed(1)
+    bf16 = policy.forward(batch)[0]
+    assert bf16.dtype == torch.float32 and 0 < abs(bf16.item() - fp32.item()) < 0.05 * abs(fp32.item())
+    with torch.no_grad():
+        torch.manual_seed(1)
+        evaluated = policy.forward(batch)[0]
+    policy.config.train_bf16 = False
+    with torch.no_grad():
+        torch.manual_seed(1)
+        assert evaluated.item() == policy.forward(batch)[0].item()
+    alone, batched = both(dataset, tmp_path, lambda: config(train_bf16=True))
+    assert all(relative_gap(a, b) < 0.05 for a, b in zip(alone, batched, strict=True))
+
+
+def test_a_bad_train_bf16_is_refused_by_name():
+    with pytest.raises(LatentFBError, match=r"policy.train_bf16.*true or false.*'yes'"):
+        config(train_bf16="yes")

@@ -45,7 +45,7 @@ def test_the_tiny_training_preset_measures_every_row_in_fresh_processes(tmp_path
     result = json.loads((tmp_path / "results.json").read_text())
     s = PRESETS["training_tiny"]
     kinds = [(r["members"], r["bf16"], r["processes"]) for r in result["rows"]]
-    assert kinds == [(0, False, 1), *[(k, False, 1) for k in s["members"]], *[(k, True, 1) for k in s["bf16"]],
+    assert kinds == [(0, False, 1), *[(k, False, 1) for k in s["members"]], *[(k, True, 1) for k in (0, *s["bf16"])],
                      (0, False, 2), (s["both_cores"], False, 2), (s["both_cores"], True, 2)]  # fmt: skip
     assert all(r["peak_rss_mb"] > 100 for r in result["rows"])  # a real process with torch and LeRobot loaded
     assert result["episodes"] >= 1

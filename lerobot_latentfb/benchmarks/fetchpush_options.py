@@ -74,6 +74,8 @@ class OptionsPreset:
     diagnose: bool = False
     # decide each arm against the reference by `paired.collapse_fix_rule` (a collapse fix), not `tuning_decision`
     fix_rule: bool = False
+    # decide each arm by issue 44's margin for a change of numerics (`options_report.numerics_decision`) instead
+    numerics_rule: bool = False
 
     @property
     def protocol(self) -> Protocol:
@@ -200,6 +202,14 @@ PRESETS = {
     "switcher_fix": replace(RELIABILITY, seeds=tuple(range(42, 50)), diagnose=True, fix_rule=True,
                             arms={"LatentFB": {}, "LatentFB-switcher-mlp": {"switcher_hidden_dims": (64,)},
                                   "LatentFB-switcher-balance": {"switcher_balance": 0.5}}),
+    # Issue 44's bf16 candidate (`policy.train_bf16`), judged by its margin fixed before the run: the collapse run's
+    # first 8 tuning seeds (26 … 33), whose float32 LatentFB models (trained one at a time) are reused from its cache;
+    # their bf16 twins train seed-batched, all 8 at once (one chunk).
+    "bf16": replace(RELIABILITY, seeds=tuple(range(26, 34)), seeds_per_chunk=8, numerics_rule=True,
+                    arms={"LatentFB": {}, "LatentFB-bf16": {"train_bf16": True}}),
+    "bf16_tiny": OptionsPreset(8, TINY_PLATEAU, (10, 11), {"gauss": (0.0, 0.3)}, 2, n_skills=4, val_fraction=0.25,
+                               batch_size=32, workers=1, episode_seed=TUNING_SEED, numerics_rule=True,
+                               arms={"LatentFB": {}, "LatentFB-bf16": {"train_bf16": True}}),
     "ema_tiny": OptionsPreset(8, TINY_PLATEAU, (10, 11), {"gauss": (0.0, 0.3)}, 2, n_skills=4, val_fraction=0.25,
                               batch_size=32, workers=1, arms={"LatentFB": {}, "LatentFB-EMA": {"ema_decay": 0.9},
                                                               "LatentFB-meanz": {"sample_latent": False}},

@@ -15,10 +15,11 @@ The question it answers: is the policy forward ≥ 30% of a sweep (then batching
 pays), or not (then the effort goes where the profile points).
 
 `training`: model-steps per second of the shipped LatentFB (C = 20) on FetchPush DART demos at batch 256, one torch
-thread a process, each measurement in a fresh process: one model trained alone (`train_in_memory`), seed-batched runs
-of K members (`seed_batched`, float32, and bfloat16 GEMMs), and on both cores at once today's practice (a 2-worker pool
-of single models) against two seed-batched processes. A rate is K × (S₂ − S₁) / (t₂ − t₁) over two runs of S₁ and S₂
-steps, so set-up and saving cancel out; the memory is each process's peak RSS, and its rise over one model alone.
+thread a process, each measurement in fresh processes: one model trained alone (`train_in_memory`), seed-batched runs
+of K members (`seed_batched`), each in float32 and with bfloat16 GEMMs (`policy.train_bf16`), and on both cores at once
+today's practice (a 2-worker pool of single models) against two seed-batched processes. A rate is
+K × (S₂ − S₁) / (t₂ − t₁) over two runs of S₁ and S₂ steps, so set-up and saving cancel out; the memory is each
+process's peak RSS, and its rise over one model alone.
 """
 
 import cProfile
@@ -87,14 +88,14 @@ def timed_training(root: Path, settings: dict[str, Any], batch_size: int, member
     torch.set_num_threads(1)
     datasets.disable_progress_bars()
     dataset = LeRobotDataset(REPO_ID, root=root)
-    config = LatentFBConfig(head="latentfb", device="cpu", push_to_hub=False, **settings)
+    config = LatentFBConfig(head="latentfb", device="cpu", push_to_hub=False, train_bf16=bf16, **settings)
     with TemporaryDirectory() as tmp:
         begin = time.perf_counter()
         if members == 0:
             train_in_memory(config, dataset, steps, batch_size, 0, Path(tmp), progress=False)
         else:
             seed_batched(config, dataset, steps, batch_size, list(range(members)),
-                         [Path(tmp) / str(k) for k in range(members)], progress=False, bf16=bf16)  # fmt: skip
+                         [Path(tmp) / str(k) for k in range(members)], progress=False)  # fmt: skip
         seconds = time.perf_counter() - begin
     return seconds, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
@@ -121,7 +122,7 @@ def run_training(preset: str, output_dir: Path, work_dir: Path, command: str) ->
     n_episodes = collect_demos(FetchPushEnvConfig(), root, s["n_demos"], REPO_ID, 0, DART_NOISE)
     rows = [training_rate(root, s, 0)]
     rows += [training_rate(root, s, k) for k in s["members"]]
-    rows += [training_rate(root, s, k, bf16=True) for k in s["bf16"]]
+    rows += [training_rate(root, s, k, bf16=True) for k in (0, *s["bf16"])]
     rows += [training_rate(root, s, 0, processes=2), training_rate(root, s, s["both_cores"], processes=2),
              training_rate(root, s, s["both_cores"], bf16=True, processes=2)]  # fmt: skip
     settings = {**s, "settings": {k: list(v) if isinstance(v, tuple) else v for k, v in s["settings"].items()}}
@@ -169,7 +170,7 @@ def training_report(result: dict[str, Any], output_dir: Path) -> Path:
              "pool | peak RSS a process (MB) | RSS above one model alone, per member (MB) |",
              "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for r in rows:
-        name = "one model alone" if r["members"] == 0 else "seed-batched"
+        name = "one model alone" if r["members"] == 0 else "seed-batched"  # bf16 alone: `train_bf16` without batching
         if r["processes"] == 2:
             name = "2-worker pool of single models" if r["members"] == 0 else "seed-batched on both cores"
         vs_pool = f"{r['model_steps_per_s'] / pool:.2f}" if r["processes"] == 2 else "—"

@@ -41,6 +41,10 @@ KIND_AXIS = {
 }
 BIAS_TARGET = (0.2, 0.15)  # issue 18: under a bias of 0.2 × std, PI success ≥ P + 15 points, seed-level CI above 0
 SEED_SD_TARGET = 0.03  # issue 17 §2: the training-seed SD of LatentFB's FetchPush AUC ≤ 3 points
+# Issue 44's margin for a candidate that changes the numerics (bf16), fixed before its run: over the tuning seeds the
+# seed-paired held-out action error (at the kept step) is within 2% on average, and σ=0 success not lower by more than
+# 3 points on average.
+NUMERICS_MSE_MARGIN, NUMERICS_SUCCESS_MARGIN = 0.02, 0.03
 
 
 def reference(result: dict[str, Any]) -> str:
@@ -115,7 +119,9 @@ def reliability_targets(result: dict[str, Any], comps: dict[str, dict[str, Any]]
     for arm, d in c["comparisons"].items():
         if c["arms"][arm]["fixed"]:
             continue
-        if result.get("preset_config", {}).get("fix_rule"):
+        if result.get("preset_config", {}).get("numerics_rule"):
+            lines.append(numerics_decision(result, arm, c["reference"], bool(cap), missing))
+        elif result.get("preset_config", {}).get("fix_rule"):
             lines.append(fix_decision(result, arm, c["reference"], bool(cap), missing))
         else:
             lines.append(tuning_decision(arm, c["reference"], d["auc"], bool(cap), missing))
@@ -133,6 +139,32 @@ def fix_decision(result: dict[str, Any], arm: str, ref: str, is_capped: bool, mi
     return (f"- {arm} vs {ref} (the collapse-fix rule): collapsed {k} vs {k_ref} of {len(x[arm])} / {len(x[ref])} "
             f"tuning seeds; good-seed AUC {arm} − {ref} {difference(rule)} over {n} and {n_ref} good seeds, lower "
             f"bound ≥ {-100 * FIX_MARGIN:.0f} needed → {told}")  # fmt: skip
+
+
+def kept_action_errors(result: dict[str, Any], arm: str) -> dict[int, float]:
+    """Each seed's held-out action error at its kept step (training curves in results.json), for one arm's models."""
+    out = {}
+    for name, training in result["training"].items():
+        if result["models"].get(name) == arm:
+            kept_row = next(r for r in training["curve"] if r["step"] == training["kept_step"])
+            out[seed_of(name)] = kept_row["val_action_mse"]
+    return out
+
+
+def numerics_decision(result: dict[str, Any], arm: str, ref: str, is_capped: bool, missing: list[int]) -> str:
+    """A numerics candidate's line (issue 44's margin, `NUMERICS_*`): the mean seed-paired held-out action error ratio
+    − 1 and the mean σ=0 success difference against the reference's."""
+    mse, ref_mse = kept_action_errors(result, arm), kept_action_errors(result, ref)
+    seeds = sorted(set(mse) & set(ref_mse))
+    ratio = float(np.mean([mse[s] / ref_mse[s] for s in seeds])) - 1
+    success = result["outcomes"]["gauss"]
+    gap = float(np.mean([success[arm][str(s)]["success"][0] - success[ref][str(s)]["success"][0] for s in seeds]))
+    ok = ratio <= NUMERICS_MSE_MARGIN and gap >= -NUMERICS_SUCCESS_MARGIN
+    told = ("no verdict (" + CAPPED + ")" if is_capped else f"no decision (a partial run: seeds {missing} not done)"
+            if missing else f"keep {arm} (within the margin)" if ok else f"reject {arm} (outside it)")  # fmt: skip
+    return (f"- {arm} vs {ref} (the numerics margin, fixed before the run): seed-paired held-out action error "
+            f"{100 * ratio:+.1f}% (≤ {100 * NUMERICS_MSE_MARGIN:+.0f}% needed), σ=0 success {100 * gap:+.1f} points "
+            f"(≥ {-100 * NUMERICS_SUCCESS_MARGIN:.0f} needed) over seeds {seeds} → {told}")  # fmt: skip
 
 
 def budget_decisions(result: dict[str, Any], is_capped: bool, missing: list[int]) -> list[str]:
