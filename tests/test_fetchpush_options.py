@@ -18,6 +18,7 @@ from lerobot_latentfb.reports.options_report import (
     PI,
     P,
     comparisons,
+    kept_action_errors,
     targets,
     two_seed_lines,
     write_options_report,
@@ -314,3 +315,24 @@ def test_two_seeds_keep_the_seed_whose_pick_scored_higher_in_selection_and_a_tie
                            "mean 0.0, SD —")  # fmt: skip
     one = {**result, "outcomes": {"gauss": {n: {"0": v["0"]} for n, v in outcomes["gauss"].items()}}}
     assert two_seed_lines(one, comparisons(one))[-2] == "- LatentFB+closed-loop: 1 training seed done, no pair yet"
+
+
+@pytest.mark.slow
+def test_tiny_bf16_preset_trains_each_arms_seeds_batched_and_reads_the_numerics_margin(tmp_path, capsys):
+    """The bf16 arm trains with policy.train_bf16, its two seeds as one seed-batched run (so does the float32 arm's);
+    the report's line is the numerics margin computed from the kept steps' held-out action errors and σ=0 success."""
+    out = tmp_path / "out"
+    main(["--benchmark=fetchpush", "--preset=bf16_tiny", f"--output_dir={out}", f"--work_dir={tmp_path / 'work'}"])
+    result = json.loads((out / "results.json").read_text())
+    train = tmp_path / "work" / "n8_dart0.3" / "train"
+    for name, arm in result["models"].items():
+        config = json.loads((train / name / "pretrained_model" / "config.json").read_text())
+        assert config["train_bf16"] == (arm == "LatentFB-bf16")
+        assert json.loads((train / name / "training_log.json").read_text())["settings"]["seed_batched"] == 2
+    errors = {arm: kept_action_errors(result, arm) for arm in ("LatentFB", "LatentFB-bf16")}
+    ratio = np.mean([errors["LatentFB-bf16"][s] / errors["LatentFB"][s] for s in (10, 11)]) - 1
+    md = (out / "RESULTS.md").read_text()
+    line = next(x for x in md.splitlines() if "the numerics margin" in x)
+    assert f"held-out action error {100 * ratio:+.1f}%" in line and "over seeds [10, 11]" in line
+    assert "no verdict" in line  # the tiny plateau's cap: every model stopped at it
+    capsys.readouterr()
