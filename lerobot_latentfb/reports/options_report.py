@@ -120,7 +120,8 @@ def reliability_targets(result: dict[str, Any], comps: dict[str, dict[str, Any]]
         if c["arms"][arm]["fixed"]:
             continue
         if result.get("preset_config", {}).get("numerics_rule"):
-            lines.append(numerics_decision(result, arm, c["reference"], bool(cap), missing))
+            if arm in result["models"].values():  # a closed-loop twin trains nothing: the margin reads trained models
+                lines.append(numerics_decision(result, arm, c["reference"], bool(cap), missing))
         elif result.get("preset_config", {}).get("fix_rule"):
             lines.append(fix_decision(result, arm, c["reference"], bool(cap), missing))
         else:
@@ -389,7 +390,8 @@ def write_options_report(result: dict[str, Any], output_dir: Path) -> Path:
             else "; ".join(f"{name} differs in {extra}" for name, extra in options.items())
         )
         + f"; the same data, training seeds {result.get('seeds_done', list(p['seeds']))} and protocol",
-        f"- training: `training.train_in_memory`, batch {p['batch_size']}, to the held-out plateau (`training.Plateau`"
+        "- training: `training.train_in_memory` (since 0044e1e the seeds of one configuration as one `seed_batched` "
+        f"run: the same training, vectorised), batch {p['batch_size']}, to the held-out plateau (`training.Plateau`"
         f" {p['plateau']}): {len(steps) - len(cap)} of {len(steps)} models reached it (steps {min(steps)}–"
         f"{max(steps)}, mean {np.mean(steps):.0f})",
         f"- evaluation: {p['n_episodes']} episodes per σ on seeds {result['eval_seed']}…"
