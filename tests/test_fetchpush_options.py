@@ -318,9 +318,9 @@ def test_two_seeds_keep_the_seed_whose_pick_scored_higher_in_selection_and_a_tie
 
 
 @pytest.mark.slow
-def test_tiny_bf16_preset_trains_each_arms_seeds_batched_and_reads_the_numerics_margin(tmp_path, capsys):
-    """The bf16 arm trains with policy.train_bf16, its two seeds as one seed-batched run (so does the float32 arm's);
-    the report's line is the numerics margin computed from the kept steps' held-out action errors and σ=0 success."""
+def test_tiny_bf16_preset_trains_the_bf16_arm_in_bf16_and_reads_the_numerics_margin(tmp_path, capsys):
+    """The bf16 arm trains with policy.train_bf16 (its two seeds alone: too few to batch); the report's line is the
+    numerics margin computed from the kept steps' held-out action errors and σ=0 success."""
     out = tmp_path / "out"
     main(["--benchmark=fetchpush", "--preset=bf16_tiny", f"--output_dir={out}", f"--work_dir={tmp_path / 'work'}"])
     result = json.loads((out / "results.json").read_text())
@@ -328,7 +328,8 @@ def test_tiny_bf16_preset_trains_each_arms_seeds_batched_and_reads_the_numerics_
     for name, arm in result["models"].items():
         config = json.loads((train / name / "pretrained_model" / "config.json").read_text())
         assert config["train_bf16"] == (arm == "LatentFB-bf16")
-        assert json.loads((train / name / "training_log.json").read_text())["settings"]["seed_batched"] == 2
+        settings = json.loads((train / name / "training_log.json").read_text())["settings"]
+        assert "seed_batched" not in settings  # 2 seeds an arm: under jobs.MIN_SEED_GROUP, each trains alone
     errors = {arm: kept_action_errors(result, arm) for arm in ("LatentFB", "LatentFB-bf16")}
     ratio = np.mean([errors["LatentFB-bf16"][s] / errors["LatentFB"][s] for s in (10, 11)]) - 1
     md = (out / "RESULTS.md").read_text()

@@ -139,18 +139,20 @@ def job(switching_dataset: Path, out: Path, seed: int, head: str = "latentfb") -
 
 
 def test_train_all_batches_the_seeds_of_one_configuration(switching_dataset, tmp_path):
-    """Jobs that differ only in seed share a seed-batched run, split so that every worker trains; the others train
-    alone; each member's folder is what `train` writes, and a rerun reuses it."""
-    jobs = [job(switching_dataset, tmp_path, s) for s in (0, 1, 2)] + [job(switching_dataset, tmp_path, 0, "bc")]
+    """Jobs that differ only in seed share a seed-batched run, split so that every worker trains, unless the groups
+    would be too small to pay; the others train alone; each member's folder is what `train` writes, and a rerun
+    reuses it."""
+    jobs = [job(switching_dataset, tmp_path, s) for s in range(4)] + [job(switching_dataset, tmp_path, 0, "bc")]
     jobs.append(replace(jobs[0], steps=6, out=tmp_path / "longer"))  # another budget: another configuration
-    assert seed_groups(jobs, workers=1) == [[0, 1, 2], [3], [4]]
-    assert seed_groups(jobs, workers=2) == [[0, 2], [1], [3], [4]]
-    assert seed_groups([replace(jobs[0], seed=s, out=tmp_path / str(s)) for s in range(20)], 2) == [
-        list(range(g, 20, 3)) for g in range(3)]  # fmt: skip
+    assert seed_groups(jobs, workers=1) == [[0, 1, 2, 3], [4], [5]]
+    assert seed_groups(jobs, workers=2) == [[0], [1], [2], [3], [4], [5]]  # two groups of 2: each seed alone
+    many = [replace(jobs[0], seed=s, out=tmp_path / str(s)) for s in range(20)]
+    assert seed_groups(many, workers=2) == [list(range(g, 20, 3)) for g in range(3)]  # ⌈20 / 8⌉ = 3 groups
+    assert seed_groups(many[:8], workers=2) == [[0, 2, 4, 6], [1, 3, 5, 7]]
     paths = train_all(jobs, workers=1, launcher="local")
     assert paths == [j.checkpoint for j in jobs]
     batched = [log(p)["settings"].get("seed_batched") for p in paths]
-    assert batched == [3, 3, 3, None, None]
+    assert batched == [4, 4, 4, 4, None, None]
     alone = train(replace(jobs[1], out=tmp_path / "alone"))
     assert relative_gap(alone, paths[1]) < REL
     assert all(reusable(j) for j in jobs)

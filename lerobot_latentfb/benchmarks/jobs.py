@@ -214,7 +214,9 @@ def train_group(jobs: list[TrainJob]) -> list[Path]:
     return [job.checkpoint for job in jobs]
 
 
-SEED_GROUP = 8  # at most this many seeds per seed-batched run (benchmarks/throughput: a member's rate levels off there)
+# Seeds per seed-batched run (benchmarks/throughput/training, float32, one core): 2 members ran at 0.89× one model's
+# model-steps per second, 4 at 1.05×, 8 at 1.14×, 16 at 1.06×; so at most 8, and groups under 4 train alone.
+SEED_GROUP, MIN_SEED_GROUP = 8, 4
 
 
 def group_key(job: TrainJob) -> str | None:
@@ -227,13 +229,16 @@ def group_key(job: TrainJob) -> str | None:
 
 def seed_groups(jobs: list[TrainJob], workers: int) -> list[list[int]]:
     """The jobs' indices in groups: those of one `group_key` in ⌈n / SEED_GROUP⌉ groups of near-equal size, or in as
-    many as there are workers (and jobs), so no worker idles while another trains a large group."""
+    many as there are workers (and jobs), so no worker idles while another trains a large group; groups that would
+    hold fewer than MIN_SEED_GROUP seeds train one seed each."""
     keys: dict[str | None, list[int]] = {}
     for i, job in enumerate(jobs):
         keys.setdefault(group_key(job), []).append(i)
     groups = [[i] for i in keys.pop(None, [])]
     for members in keys.values():
         n = max(math.ceil(len(members) / SEED_GROUP), min(len(members), workers))
+        if len(members) // n < MIN_SEED_GROUP:
+            n = len(members)
         groups += [members[g::n] for g in range(n)]
     return sorted(groups)
 

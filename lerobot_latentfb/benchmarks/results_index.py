@@ -227,6 +227,12 @@ def soak_finding(result: dict[str, Any]) -> str:
 
 
 def throughput_finding(result: dict[str, Any]) -> str:
+    if "rows" in result:  # the training preset: both cores, each against the 2-worker pool of single models
+        both = {("seed-batched bf16" if r["bf16"] else "seed-batched fp32") if r["members"] else "the pool":
+                r["model_steps_per_s"] for r in result["rows"] if r["processes"] == 2}  # fmt: skip
+        pool = both.pop("the pool")
+        ratios = listing({k: v / pool for k, v in both.items()}, lambda x: f"{x:.2f}×")
+        return f"model-steps per second on both cores against the 2-worker pool of single models: {ratios}"
     total = result["cpu_seconds"]
     return f"CPU share of a robustness sweep, %: {listing({k: v / total for k, v in result['buckets'].items()})}"
 
