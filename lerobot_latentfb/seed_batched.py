@@ -11,8 +11,9 @@ Each member is trained as if alone with its seed (`training.train_in_memory`): i
 generator started from the global state that seed leaves after the model is built. Its own gradient clipping, its own
 plateau (`training.PlateauWatch`) and its own kept weights; a member that has stopped leaves the stack (the live ones
 are re-stacked with their Adam state), and each member is written as an ordinary checkpoint. Its log rows lack the
-training-time `switch_miss` reading (`policy.switch_miss_warning`, lerobot-train's warning), which no weight reads. The results agree with
-`train_in_memory` up to float summation order (batched vs single GEMMs): `tests/test_seed_batched.py`.
+training-time `switch_miss` reading (`policy.switch_miss_warning`, lerobot-train's warning), which no weight reads.
+The results agree with `train_in_memory` up to float summation order (batched vs single GEMMs):
+`tests/test_seed_batched.py`.
 
 What cannot be vectorised trains one seed at a time through `train_in_memory` (`why_not_batched` says why, in one line):
 LeRobot's own policy types, cameras and task strings (their inputs are not one tensor per frame), k-means goals (a
