@@ -3,12 +3,16 @@
 import importlib
 import json
 import os
+import signal
 import subprocess
 import sys
 import tomllib
+import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import psutil
 import pytest
 import torch
 from lerobot.configs import FeatureType, PolicyFeature
@@ -113,6 +117,49 @@ def lerobot_train_switching(root: Path, out: Path, steps: int, *policy_args: str
         "--batch_size=16", f"--save_freq={steps}", "--log_freq=2", "--num_workers=0", "--wandb.enable=false",
     )  # fmt: skip
     return out / "checkpoints" / "last"
+
+
+PIPE_READ_TIMEOUT = 30  # s: reading a killed run's pipes
+
+
+def run_once(cmd: list[str], env: dict[str, str], timeout: float) -> subprocess.CompletedProcess | str:
+    """`cmd` run to its end, or, if it hung past `timeout` seconds, the end of its stderr: then every process it
+    started is killed, so nothing it started outlives the test.
+
+    Its descendants are killed one by one before its process group: torchrun's ranks run in sessions of their own,
+    and a rank that survived kept the run's pipes open, so reading them blocked the test for good (a fresh-clone CI
+    run here, where a torchrun rank had hung in gloo; the project's CI once ran into its 5400 s limit at 98%). The
+    pipes are then read for a bounded time only."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            start_new_session=True)  # fmt: skip
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        try:
+            for child in psutil.Process(proc.pid).children(recursive=True):
+                child.kill()
+        except psutil.NoSuchProcess:
+            pass  # it ended just now: its group is killed below all the same
+        os.killpg(proc.pid, signal.SIGKILL)
+        try:
+            return proc.communicate(timeout=PIPE_READ_TIMEOUT)[1][-2000:]
+        except subprocess.TimeoutExpired:
+            return f"(no output: a process outside the run's group kept its pipes open past {PIPE_READ_TIMEOUT} s)"
+    return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
+
+
+def run_rerun_once(cmd: list[str], env: dict[str, str], timeout: float, what: str,
+                   clean: Callable[[], None]) -> subprocess.CompletedProcess:  # fmt: skip
+    """`run_once`; a hang is rerun once (after `clean()`), with a warning holding the hung run's output; a second
+    hang fails the test. For launchers whose own processes can hang (gloo ranks, a Ray cluster): the code under test
+    finished in every rerun seen."""
+    result = run_once(cmd, env, timeout)
+    if isinstance(result, str):
+        warnings.warn(f"{what} hung for {timeout} s, rerun; its stderr ended:\n{result}", stacklevel=2)
+        clean()
+        result = run_once(cmd, env, timeout)
+        assert not isinstance(result, str), f"{what} hung twice; its stderr ended:\n{result}"
+    return result
 
 
 def exception_chain(error: BaseException) -> str:

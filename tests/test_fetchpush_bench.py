@@ -2,12 +2,15 @@
 
 import dataclasses
 import json
+import os
 import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from conftest import run_rerun_once
 
 from lerobot_latentfb.benchmarks import fetchpush as bench
 from lerobot_latentfb.benchmarks import study
@@ -142,17 +145,21 @@ def tiny_demo_models(tmp_path_factory):
     return tmp, bench.run_benchmark("tiny", tmp / "models", tmp / "work", "pytest", preset=TINY_DEMO)
 
 
+RAY_TIMEOUT = 600  # s: 10× the run's time here; it once took over 300 s next to a benchmark on both cores
+
+
 @pytest.mark.slow
 def test_ray_launcher_gives_the_local_pools_results(tiny_demo_models, tmp_path):
-    """The same tiny grid through Ray tasks (a local Ray cluster) and through the local process pool."""
-    import ray
-
+    """The same tiny grid through Ray tasks (a local Ray cluster, in a process of its own: a hung cluster is killed
+    with it and the run is tried once more) and through the local process pool."""
     _, local = tiny_demo_models
-    try:
-        remote = bench.run_benchmark("tiny", tmp_path / "ray", tmp_path / "work_ray", "pytest", TINY_DEMO, "ray")
-    finally:
-        ray.shutdown()
-    assert (tmp_path / "work_ray").is_dir() and local["runs"] and remote["runs"] == local["runs"]
+    cmd = [sys.executable, str(ROOT / "tests" / "ray_tiny_benchmark.py"), str(tmp_path / "ray"), str(tmp_path / "w")]
+    clean = lambda: [shutil.rmtree(tmp_path / d, ignore_errors=True) for d in ("ray", "w")]  # noqa: E731
+    done = run_rerun_once(cmd, {**os.environ, "HF_HUB_OFFLINE": "1"}, RAY_TIMEOUT, "the Ray run", clean)
+    assert done.returncode == 0, done.stderr[-3000:]
+    remote = json.loads((tmp_path / "ray" / "results.json").read_text())
+    local = json.loads(json.dumps(local))  # as JSON gives it back
+    assert (tmp_path / "w").is_dir() and local["runs"] and remote["runs"] == local["runs"]
     assert remote["expert"] == local["expert"]
     with pytest.raises(LatentFBError, match="launcher"):
         bench.run_benchmark("tiny", tmp_path / "x", tmp_path / "work_local", "pytest", TINY_DEMO, "slurm")

@@ -2,15 +2,13 @@
 
 import os
 import shutil
-import signal
 import subprocess
 import sys
-import warnings
 from pathlib import Path
 
 import pytest
 import torch
-from conftest import exception_chain, lerobot_eval, lerobot_train_here
+from conftest import exception_chain, lerobot_eval, lerobot_train_here, run_rerun_once
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
@@ -99,19 +97,6 @@ def test_lerobot_train_with_a_history_encoder(switching_dataset, tmp_path):
 TORCHRUN_TIMEOUT = 240  # s: 12× a run's time on 2 loaded cores
 
 
-def torchrun_once(cmd: list[str], env: dict[str, str]) -> subprocess.CompletedProcess | str:
-    """The torchrun run, or the end of its stderr if it hung: then every rank is killed with it (its own session), so
-    no hung rank outlives the test."""
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                            start_new_session=True)  # fmt: skip
-    try:
-        out, err = proc.communicate(timeout=TORCHRUN_TIMEOUT)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        return proc.communicate()[1][-2000:]
-    return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
-
-
 @pytest.mark.slow
 def test_multi_process_training_across_two_cpu_processes(switching_dataset, tmp_path):
     """LeRobot's own multi-process training (its Accelerator) with this policy, 2 CPU processes over gloo.
@@ -128,15 +113,10 @@ def test_multi_process_training_across_two_cpu_processes(switching_dataset, tmp_
         "--save_freq=4", "--log_freq=2", "--num_workers=0", "--wandb.enable=false",
     ]  # fmt: skip
     env = {**os.environ, "HF_HUB_OFFLINE": "1"}
-    result = torchrun_once(cmd, env)  # about 20 s on 2 loaded cores
-    if isinstance(result, str):
-        # A rank can still hang inside gloo (seen once in a CI run at 4bdde65, after the teardown fix in
-        # torchrun_train.py; 3 reruns under the same load took 20–23 s). Once: rerun, and say so with the hung run's
-        # output. A second hang fails.
-        warnings.warn(f"torchrun hung for {TORCHRUN_TIMEOUT} s, rerun; its stderr ended:\n{result}", stacklevel=1)
-        shutil.rmtree(tmp_path / "run", ignore_errors=True)
-        result = torchrun_once(cmd, env)
-        assert not isinstance(result, str), f"torchrun hung twice; its stderr ended:\n{result}"
+    # about 20 s on 2 loaded cores; a rank can still hang inside gloo (seen once in a CI run at 4bdde65, after the
+    # teardown fix in torchrun_train.py; 3 reruns under the same load took 20–23 s)
+    clean = lambda: shutil.rmtree(tmp_path / "run", ignore_errors=True)  # noqa: E731
+    result = run_rerun_once(cmd, env, TORCHRUN_TIMEOUT, "torchrun", clean)
     assert result.returncode == 0, result.stderr[-3000:]
     assert "Effective batch size: 8 x 2 = 16" in result.stdout + result.stderr  # two processes really trained
     ckpt = tmp_path / "run" / "checkpoints" / "last" / "pretrained_model"
