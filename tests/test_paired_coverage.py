@@ -1,41 +1,31 @@
-"""Coverage of the seed-level intervals (`evaluation/paired.py`), by simulation.
+"""Coverage of the seed-level intervals (`evaluation/paired.py`), by simulation (`benchmarks/coverage.py`).
 
-Each simulated study draws two arms with KNOWN training-seed and episode variance: success of seed t on episode e
-at noise scale σ is Bernoulli(Φ(μ − κσ + a_t + u_e)), with a_t ~ N(0, sd_seed²) per model (independent between
-arms) and u_e ~ N(0, sd_episode²) per episode seed, shared by both arms (the paired design). The true success
-curve is E[Φ(μ − κσ + a + u)] = Φ((μ − κσ) / sqrt(1 + sd_seed² + sd_episode²)) in closed form, so the true AUC
-difference is exact. The 95% interval must cover it in ≥ 93% of 1000 studies at T = 3 and at T = 8; the
-hierarchical bootstrap the reports used before must not (that is what makes this test able to fail).
+The committed report (benchmarks/statistics/coverage.json, `latentfb-bench --benchmark=coverage`) measures every
+scenario of the grid over several generator seeds, on both σ grids, equal and unequal T and a 25%-collapse mixture;
+here its coverages are checked against what each scenario expects (nominal is [0.93, 0.985], so an interval that is
+too wide fails as well as one too narrow), two of its rows are recomputed from the code, and the check is shown to
+fail on a 99% interval. The hierarchical bootstrap the reports used before must undercover (that is what makes a
+coverage check able to fail), and an arm mean needs its episode term.
 """
+
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.stats import norm
+from scipy.stats import binom
 
+from lerobot_latentfb.benchmarks import coverage as cov
+from lerobot_latentfb.errors import LatentFBError
 from lerobot_latentfb.evaluation.paired import auc_weights, clopper_pearson, crossed_interval
 
-SCALES = [0.0, 0.1, 0.2, 0.5, 1.0]
+COMMITTED = Path(__file__).resolve().parents[1] / "benchmarks" / "statistics" / cov.RESULTS
 N_STUDIES, N_EPISODES = 1000, 100
-ARM_A, ARM_B = (1.5, 1.0), (1.2, 1.5)  # (μ, κ): B starts lower and degrades faster; true ΔAUC ≈ −0.13
-# (sd of arm A's seeds, sd of the episodes, sd of arm B's seeds): both kinds of variance; unequal seed spreads
-# (B's seeds scatter as LatentFB's do on FetchPush); episodes only.
-DESIGNS = [(0.5, 1.0, 0.5), (0.3, 0.5, 1.2), (0.0, 1.5, 0.0)]
+SCALES = cov.PAPER_GRID
 
 
-def true_auc(arm: tuple[float, float], sd_seed: float, sd_episode: float, scales: list[float] = SCALES) -> float:
-    mu, kappa = arm
-    curve = norm.cdf((mu - kappa * np.asarray(scales)) / np.sqrt(1 + sd_seed**2 + sd_episode**2))
-    return float(curve @ auc_weights(scales))
-
-
-def draw_arm(rng: np.random.Generator, arm: tuple[float, float], sd_seed: float, u: np.ndarray, n_seeds: int,
-             scales: list[float] = SCALES) -> np.ndarray:  # fmt: skip
-    """(T, E) per-episode AUCs of one arm: its success over the σ grid on each shared episode, trapezoid-weighted."""
-    mu, kappa = arm
-    a = rng.normal(0.0, sd_seed, n_seeds)
-    linear = mu - kappa * np.asarray(scales)[None, :, None] + a[:, None, None] + u[None, None, :]
-    success = (rng.random((n_seeds, len(scales), u.size)) < norm.cdf(linear)).astype(float)
-    return np.einsum("tse,s->te", success, auc_weights(scales))
+def per_episode_auc(success: np.ndarray, grid: tuple[float, ...] = SCALES) -> np.ndarray:
+    return np.einsum("tse,s->te", success, auc_weights(grid))
 
 
 def old_hierarchical_bootstrap(rng: np.random.Generator, a: np.ndarray, b: np.ndarray, n_boot: int = 400):
@@ -47,33 +37,65 @@ def old_hierarchical_bootstrap(rng: np.random.Generator, a: np.ndarray, b: np.nd
     return np.quantile(mean_b - mean_a, [0.025, 0.975])
 
 
-def coverage(n_seeds: int, design: tuple[float, float, float], with_old: bool = False) -> tuple[float, float]:
-    sd_a, sd_episode, sd_b = design
-    truth = true_auc(ARM_B, sd_b, sd_episode) - true_auc(ARM_A, sd_a, sd_episode)
-    rng = np.random.default_rng(1)
-    covered = covered_old = 0
-    for _ in range(N_STUDIES):
-        u = rng.normal(0.0, sd_episode, N_EPISODES)
-        a, b = draw_arm(rng, ARM_A, sd_a, u, n_seeds), draw_arm(rng, ARM_B, sd_b, u, n_seeds)
-        d = crossed_interval(b, a)
-        covered += d["low"] <= truth <= d["high"]
-        if with_old:
-            low, high = old_hierarchical_bootstrap(rng, a, b)
-            covered_old += low <= truth <= high
-    return covered / N_STUDIES, covered_old / N_STUDIES
+@pytest.fixture(scope="module")
+def committed() -> dict:
+    return json.loads(COMMITTED.read_text())
 
 
-@pytest.mark.parametrize("n_seeds", [3, 8])
-@pytest.mark.parametrize("design", DESIGNS)
-def test_seed_level_interval_covers_the_true_difference(n_seeds, design):
-    covered, _ = coverage(n_seeds, design)
-    assert covered >= 0.93, f"T={n_seeds}, (sd_a, sd_episode, sd_b)={design}: coverage {covered:.3f}"
+def test_the_committed_coverages_are_as_expected(committed):
+    """Every row of the committed report: its scenario is the code's (same grid, same order), and its coverage is
+    what the scenario expects; the failure names each row that is not, with its coverage."""
+    preset = cov.Preset(**{k: tuple(map(tuple, v)) if k == "seed_counts" else tuple(v) if isinstance(v, list) else v
+                           for k, v in committed["preset_config"].items()})  # fmt: skip
+    assert preset == cov.PRESETS[committed["preset"]]
+    names = [s.name for s in cov.scenarios(preset.seed_counts)]
+    assert [r["name"] for r in committed["rows"]] == names, "rerun `latentfb-bench --benchmark=coverage`"
+    expected = {s.name: s.expect for s in cov.scenarios(preset.seed_counts)}
+    wrong = [f"{r['name']}: {r['coverage']:.3f}, expected {expected[r['name']]}" for r in committed["rows"]
+             if not cov.as_expected(r["coverage"], expected[r["name"]])]  # fmt: skip
+    assert not wrong, "\n".join(wrong)
+    nominal = [r for r in committed["rows"] if expected[r["name"]] == "nominal"]
+    assert len(nominal) >= 20  # the headline designs (8 and 16 seeds, normal seed effects) are checked both ways
+
+
+@pytest.mark.parametrize("kind", ["difference", "mean"])
+def test_a_committed_row_is_reproduced_by_the_code(committed, kind):
+    """The too-narrow difference of a widely scattered arm at 8 seeds, and the bimodal arm's mean at 8 seeds,
+    recomputed at the committed preset: the same coverages to the last study."""
+    preset = cov.PRESETS[committed["preset"]]
+    pick = {"difference": lambda s: s.kind == "difference" and s.sd_seed == (1.2, 0.3) and s.seeds == (8, 8)
+            and s.grid == cov.BENCHMARK_GRID, "mean": lambda s: s.kind == "mean" and s.collapse_rate > 0
+            and s.seeds[0] == 8}[kind]  # fmt: skip
+    scenario = next(s for s in cov.scenarios(preset.seed_counts) if pick(s))
+    row = next(r for r in committed["rows"] if r["name"] == scenario.name)
+    assert cov.measure(scenario, preset)["coverage"] == pytest.approx(row["coverage"], abs=1e-12)
+
+
+def test_the_check_fails_on_an_interval_that_is_too_wide():
+    """A 99.5% interval in a scenario where the 95% one is nominal covers more than 0.985: the check says so."""
+    scenario = next(s for s in cov.scenarios(((8, 8),)) if s.kind == "difference" and s.sd_seed == (1.2, 0.3)
+                    and s.grid == cov.PAPER_GRID)  # fmt: skip
+    assert scenario.expect == "nominal"
+    wide = cov.coverage(scenario, 600, generator_seed=1, alpha=0.005)["coverage"]
+    nominal = cov.coverage(scenario, 600, generator_seed=1)["coverage"]
+    assert cov.reading(wide) == "too wide" and not cov.as_expected(wide, "nominal"), wide
+    assert cov.as_expected(nominal, "nominal"), nominal
 
 
 def test_the_old_bootstrap_undercovers_at_three_seeds():
-    covered, covered_old = coverage(3, DESIGNS[1], with_old=True)
-    assert covered >= 0.93
-    assert covered_old < 0.85, f"the old bootstrap covered {covered_old:.3f}"  # 0.75 measured: far below 95%
+    scenario = next(s for s in cov.scenarios(((3, 3),)) if s.kind == "difference" and s.sd_seed == (1.2, 0.3)
+                    and s.grid == cov.PAPER_GRID)  # fmt: skip
+    truth, rng, covered, covered_old = cov.truth(scenario), np.random.default_rng(1), 0, 0
+    for _ in range(N_STUDIES):
+        u = rng.normal(0.0, scenario.sd_episode, N_EPISODES)
+        b, a = (per_episode_auc(cov.draw_success(rng, arm, sd, u, 3, SCALES))
+                for arm, sd in zip(scenario.arms, scenario.sd_seed, strict=True))  # fmt: skip
+        d = crossed_interval(b, a)
+        covered += d["low"] <= truth <= d["high"]
+        low, high = old_hierarchical_bootstrap(rng, a, b)
+        covered_old += low <= truth <= high
+    assert covered / N_STUDIES >= 0.93
+    assert covered_old / N_STUDIES < 0.85, f"the old bootstrap covered {covered_old / N_STUDIES:.3f}"  # 0.75 measured
 
 
 def test_an_arm_mean_needs_the_episode_term():
@@ -81,10 +103,11 @@ def test_an_arm_mean_needs_the_episode_term():
     with the episode term; a t-interval over the per-seed means alone (all seeds share the episodes) does not."""
     rng = np.random.default_rng(2)
     sd_seed, sd_episode, n_seeds = 0.1, 1.5, 8
-    truth = true_auc(ARM_A, sd_seed, sd_episode)
+    truth = cov.true_auc(cov.ARM_A, sd_seed, sd_episode, SCALES)
     covered = covered_seeds_only = 0
     for _ in range(N_STUDIES):
-        y = draw_arm(rng, ARM_A, sd_seed, rng.normal(0.0, sd_episode, N_EPISODES), n_seeds)
+        u = rng.normal(0.0, sd_episode, N_EPISODES)
+        y = per_episode_auc(cov.draw_success(rng, cov.ARM_A, sd_seed, u, n_seeds, SCALES))
         m = crossed_interval(y)
         covered += m["low"] <= truth <= m["high"]
         per_seed = y.mean(axis=1)
@@ -94,17 +117,7 @@ def test_an_arm_mean_needs_the_episode_term():
     assert covered_seeds_only / N_STUDIES < 0.6
 
 
-# A bimodal arm: a quarter of its training seeds collapse (LatentFB on FetchPush). Measured here at T = 8 over 3 × 1000
-# studies on the benchmark's σ grid: the mean ± t interval covers the arm's true mean in about 89% of them (0.880,
-# 0.898, 0.896 by generator seed; 0.93 at T = 16): every study that drew no collapsed seed (0.75⁸ ≈ 10%) misses. So
-# the reports give the collapse count with its exact interval (`collapse_summary`) beside the mean.
-GRID = [0.0, 0.1, 0.2, 0.3]
-GOOD, COLLAPSED = (1.5, 1.0), (-1.5, 1.0)  # (μ, κ): true AUCs ≈ 0.88 and 0.08 at sd_seed 0.3, sd_episode 0.5
-
-
 def test_the_exact_interval_covers_any_collapse_rate():
-    from scipy.stats import binom
-
     for n in (8, 16):
         bounds = [clopper_pearson(k, n) for k in range(n + 1)]
         for rate in (0.02, 0.1, 0.2, 0.25, 0.5):
@@ -112,17 +125,15 @@ def test_the_exact_interval_covers_any_collapse_rate():
             assert covered >= 0.95, f"n={n}, rate={rate}: {covered:.4f}"
 
 
-def test_a_quarter_collapsed_arm_is_undercovered_by_the_mean_interval():
-    sd_seed, sd_episode, n_seeds = 0.3, 0.5, 8
-    truth = 0.75 * true_auc(GOOD, sd_seed, sd_episode, GRID) + 0.25 * true_auc(COLLAPSED, sd_seed, sd_episode, GRID)
-    found = []
-    for generator_seed in (1, 2, 3):
-        rng, covered = np.random.default_rng(generator_seed), 0
-        for _ in range(N_STUDIES):
-            u = rng.normal(0.0, sd_episode, N_EPISODES)
-            arms = [COLLAPSED if c else GOOD for c in rng.random(n_seeds) < 0.25]
-            y = np.concatenate([draw_arm(rng, arm, sd_seed, u, 1, GRID) for arm in arms])
-            d = crossed_interval(y)
-            covered += d["low"] <= truth <= d["high"]
-        found.append(covered / N_STUDIES)
-    assert all(0.85 <= c < 0.93 for c in found), f"coverage under a 25% collapse mixture at T=8: {found}"
+def test_the_tiny_preset_runs_and_renders(tmp_path):
+    result = cov.run("tiny", tmp_path, tmp_path, "test")
+    report = cov.write_report(result, tmp_path).read_text()
+    assert (tmp_path / cov.RESULTS).is_file() and len(result["rows"]) == len(cov.scenarios(((3, 8), (8, 8))))
+    assert all(r["reading"] in ("nominal", "too narrow", "too wide", "no interval") for r in result["rows"])
+    assert "| interval | truth | coverage (pooled)" in report and "## What it means for the reports" in report
+
+
+@pytest.mark.parametrize("field, value", [("kind", "median"), ("expect", "roughly fine")])
+def test_a_scenario_with_an_unknown_kind_or_expectation_is_refused(field, value):
+    with pytest.raises(LatentFBError, match=field):
+        cov.Scenario(**{"kind": "mean", "seeds": (8, 8), "sd_seed": (0.1, 0.1), "sd_episode": 1.5, field: value})

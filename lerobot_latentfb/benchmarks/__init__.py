@@ -24,6 +24,7 @@ BENCHMARKS: dict[str, str] = {  # name → what it measures; the module is lerob
     "segmentation": "known switching systems: inferred skills and goals against the truth (ARI, NMI, goals)",
     "peers": "latentfb against ACT and Diffusion on FetchPush (split state): perturbation kinds, latency, cost",
     "throughput": "where the time of many seeds goes: a robustness sweep's CPU profile (env, policy, noise, rest)",
+    "coverage": "how often the reports' 95% intervals cover the truth: simulated studies with known variance",
 }
 
 
