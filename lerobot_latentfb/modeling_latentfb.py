@@ -280,7 +280,7 @@ class LatentFBPolicy(PreTrainedPolicy):
         self._integral_past: tuple[Tensor, Tensor] | None = None
 
     # --- input checks -------------------------------------------------------------------------------
-    def _check_batch(self, batch: dict[str, Tensor], need_action: bool, history: bool = False) -> None:
+    def check_batch(self, batch: dict[str, Tensor], need_action: bool, history: bool = False) -> None:
         """Every expected key is there, batched (B, D) — or (B, T, D) for a training history — with the
         configured dimension."""
         if not isinstance(batch, dict):
@@ -357,7 +357,7 @@ class LatentFBPolicy(PreTrainedPolicy):
     # --- training -----------------------------------------------------------------------------------
     def forward(self, batch: dict[str, Tensor], reduction: str = "mean") -> tuple[Tensor, dict]:
         """Loss = −ELBO (latentfb), −log p(u|z) (mdn_fb, mdn) or MSE (bc); per-term means in the dict."""
-        self._check_batch(batch, need_action=True, history=self.config.window_steps > 1)
+        self.check_batch(batch, need_action=True, history=self.config.window_steps > 1)
         if self.training:
             self.training_forwards += 1
         per_sample, terms = self.model(batch)
@@ -369,7 +369,7 @@ class LatentFBPolicy(PreTrainedPolicy):
             info["switch_miss"] = self.switch_miss
         loss = per_sample.mean()
         if not math.isfinite(loss.item()):  # raised before backward and the optimizer step: weights stay finite
-            self._non_finite_loss(batch, terms, per_sample)
+            self.non_finite_loss(batch, terms, per_sample)
         if reduction == "none":
             return per_sample, info
         return loss, info
@@ -401,7 +401,7 @@ class LatentFBPolicy(PreTrainedPolicy):
             )  # fmt: skip
         super()._save_pretrained(save_directory, state_dict)
 
-    def _non_finite_loss(self, batch: dict[str, Tensor], terms: dict[str, Tensor], per_sample: Tensor):
+    def non_finite_loss(self, batch: dict[str, Tensor], terms: dict[str, Tensor], per_sample: Tensor):
         """Name what went non-finite: an input key, else the loss terms, the step and the batch rows."""
         for key in [*self.config.state_keys, *self.image_keys, ACTION]:
             bad = (~torch.isfinite(batch[key])).sum().item()
@@ -430,7 +430,7 @@ class LatentFBPolicy(PreTrainedPolicy):
                 return self.select_action(batch)
         if self.training:  # checked, not forced: Module.eval() walks every submodule on each call
             self.eval()
-        self._check_batch(batch, need_action=False)
+        self.check_batch(batch, need_action=False)
         obs = self.acting.backbone.observation_vector(batch)
         if not torch.compiler.is_compiling():  # its .item() would break a torch.compile graph: eager calls only
             self._check_finite(batch, obs)
@@ -483,7 +483,7 @@ class LatentFBPolicy(PreTrainedPolicy):
             )
         # LeRobot's preprocessor output carries `action: None` for an observation-only batch: no action, as absent
         use_actions = use_actions and isinstance(batch, dict) and batch.get(ACTION) is not None
-        self._check_batch(batch, need_action=use_actions, history=self.config.window_steps > 1)
+        self.check_batch(batch, need_action=use_actions, history=self.config.window_steps > 1)
         obs, h = self.acting.features(batch)
         self._check_finite(batch, obs)
         action = batch[ACTION] if use_actions else None

@@ -173,7 +173,7 @@ def seed_batched(
     frames = {k: v for k, v in frames.items() if k != "task"}  # the task strings: read only by task conditioning
     n = len(frames["action"])
     sample = {k: v[:2] for k, v in frames.items()}
-    policies[0]._check_batch(sample, need_action=True, history=config.window_steps > 1)  # once: the step skips them
+    policies[0].check_batch(sample, need_action=True, history=config.window_steps > 1)  # once: the step skips them
     members = Members(policies, generators, config)
     model = policies[0].model
     leading = (batch_size, *model.features(sample)[1].shape[1:-1])  # h's (B,), or (B, W) for the PI window
@@ -202,7 +202,7 @@ def seed_batched(
             row = int((~finite).nonzero()[0])
             policy = policies[members.live[row]]
             policy.training_forwards = step
-            policy._non_finite_loss({k: v[row] for k, v in batch.items()}, {k: v[row] for k, v in terms.items()},
+            policy.non_finite_loss({k: v[row] for k, v in batch.items()}, {k: v[row] for k, v in terms.items()},
                                     per_sample[row])  # fmt: skip
         norms = clip_members(grads, clip)
         for name, param in members.params.items():
