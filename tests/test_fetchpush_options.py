@@ -17,6 +17,7 @@ from lerobot_latentfb.reports.options_report import (
     EXPERT,
     PI,
     P,
+    batched_note,
     comparisons,
     kept_action_errors,
     targets,
@@ -337,3 +338,36 @@ def test_tiny_bf16_preset_trains_the_bf16_arm_in_bf16_and_reads_the_numerics_mar
     assert f"held-out action error {100 * ratio:+.1f}%" in line and "over seeds [10, 11]" in line
     assert "no verdict" in line  # the tiny plateau's cap: every model stopped at it
     capsys.readouterr()
+
+
+@pytest.mark.slow
+def test_tiny_baselines_preset_trains_every_head_and_picks_each_baseline_at_its_best(tmp_path, capsys):
+    """Each arm trains its own head; the report gives each baseline head's candidates with their mean tuning AUC and
+    the best by point estimate (here no decision: the tiny plateau's cap), and LatentFB's candidate its departure
+    line against the shipped LatentFB."""
+    out = tmp_path / "out"
+    main(["--benchmark=fetchpush", "--preset=baselines_tiny", f"--output_dir={out}", f"--work_dir={tmp_path / 'work'}"])
+    result = json.loads((out / "results.json").read_text())
+    train = tmp_path / "work" / "n8_dart0.3" / "train"
+    heads = {json.loads((train / m / "pretrained_model" / "config.json").read_text())["head"]: m
+             for m in result["models"]}  # fmt: skip
+    assert set(heads) == {"latentfb", "mdn", "bc"}
+    config = json.loads((train / heads["bc"] / "pretrained_model" / "config.json").read_text())
+    assert config["optimizer_lr"] in (1e-3, 3e-4)
+    md = (out / "RESULTS.md").read_text()
+    lines = {head: next(x for x in md.splitlines() if x.startswith(f"- {head} at its best")) for head in ("mdn", "bc")}
+    x = {arm: np.asarray([r["episode_success"] for _, r in sorted(seeds.items())], float)
+         for arm, seeds in result["outcomes"]["gauss"].items()}  # fmt: skip
+    for arm in ("MDN", "MDN-sampled", "BC", "BC-lr3e-4"):
+        auc = np.mean([auc_of_curves([0.0, 0.3], s.mean(axis=-1)) for s in x[arm]])
+        assert f"{arm} {100 * auc:.1f}" in lines["mdn" if arm.startswith("MDN") else "bc"]
+    assert all("no verdict" in line for line in lines.values())  # every tiny model stopped at its cap
+    assert any(x.startswith("- LatentFB-lr3e-4 − LatentFB: AUC") for x in md.splitlines())
+    capsys.readouterr()
+
+
+def test_the_training_line_says_seed_batched_only_where_the_logs_do():
+    logged = {"a_s0": {"seed_batched": 8}, "a_s1": {"seed_batched": 8}, "b_s0": {}}
+    assert batched_note({"training": logged}) == (" (2 of 3 models in `seed_batched` runs of 8 seeds at most: the "
+                                                  "same training, vectorised)")  # fmt: skip
+    assert batched_note({"training": {"b_s0": {}, "b_s1": {}}}) == ""  # logs from before it was logged: nothing

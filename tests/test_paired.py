@@ -12,6 +12,7 @@ from lerobot_latentfb.evaluation.paired import (
     NO_INTERVAL,
     auc_of_curves,
     auc_weights,
+    best_point_rule,
     clopper_pearson,
     collapse_fix_rule,
     collapse_summary,
@@ -428,3 +429,25 @@ def test_the_collapse_fix_rule_adopts_fewer_collapses_at_a_good_seed_auc_not_wor
     assert not collapse_fix_rule(same, default, grid)["adopted"]
     with pytest.raises(LatentFBError, match=r"scales.*starts at σ = 0"):
         collapse_fix_rule(fixed, default, [0.1, 0.2, 0.3, 0.4])
+
+
+def test_a_baseline_takes_its_best_point_estimate_with_no_tie_rule():
+    """The chosen candidate has the highest mean AUC (trapezoid over σ, by hand in float64), even by a hair and with
+    an interval that overlaps the others' widely: no margin handicaps a baseline."""
+    grid = [0.0, 0.1, 0.2, 0.3]
+    default = seeds_at([0.80, 0.82, 0.81])
+    slightly = seeds_at([0.81, 0.83, 0.82], seed=1)  # about +1 point: far inside any interval at 3 seeds
+    worse = seeds_at([0.5, 0.6, 0.55], seed=2)
+    rule = best_point_rule({"default": default, "slightly": slightly, "worse": worse}, grid)
+    by_hand = {}
+    for name, x in {"default": default, "slightly": slightly, "worse": worse}.items():
+        curves = x.mean(axis=2)  # (T, S) success per seed and σ
+        per_seed = [sum((c[i] + c[i + 1]) / 2 * (grid[i + 1] - grid[i]) for i in range(3)) / 0.3 for c in curves]
+        by_hand[name] = float(np.mean(per_seed))
+    assert {k: r["auc"] for k, r in rule["rows"].items()} == pytest.approx(by_hand, abs=1e-12)
+    assert rule["chosen"] == max(by_hand, key=by_hand.get) == "slightly"
+    assert rule["rows"]["worse"]["per_seed_auc"] == pytest.approx(
+        [float(auc_of_curves(grid, c)) for c in worse.mean(axis=2)]
+    )
+    with pytest.raises(LatentFBError, match="arms"):
+        best_point_rule({}, grid)

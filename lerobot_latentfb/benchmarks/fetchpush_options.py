@@ -76,6 +76,9 @@ class OptionsPreset:
     fix_rule: bool = False
     # decide each arm by issue 44's margin for a change of numerics (`options_report.numerics_decision`) instead
     numerics_rule: bool = False
+    # per head, a baseline takes its arm with the best mean tuning AUC (`paired.best_point_rule`); LatentFB's arms
+    # are departures, decided against the shipped LatentFB by the seed-level interval (`tuning_decision`)
+    best_rule: bool = False
 
     @property
     def protocol(self) -> Protocol:
@@ -135,6 +138,18 @@ MEANZ_ARMS = {"LatentFB": {}, "LatentFB-meanz": {"sample_latent": False}}
 # p(δ|z) reads z alone, and at S = 16 < the 28-d state the KL-weighted encoder may compress that cue away; S = 32 is the
 # first power of two above the state's size, so z need not compress the state at all.
 LATENT_SIZE_ARMS = {"LatentFB": {}, "LatentFB-S32": {"latent_dim": 32}}
+# Issue 43 item 3, "baselines at their best": every head on the same grid and tuning budget, lr {1e-3, 3e-4} ×
+# execution (Algorithm 1's; the sampled action, or for LatentFB the mean z; skill persistence 1 nat, the study's
+# margin), each arm named by its head and what it changes. BC has no execution options. An arm's "head" picks the head.
+HEAD_NAMES = {"latentfb": "LatentFB", "mdn_fb": "MDN+FB", "mdn": "MDN", "bc": "BC"}
+EXECUTIONS = {"latentfb": {"": {}, "-meanz": {"sample_latent": False}, "-persist": {"skill_persistence": 1.0}},
+              "mdn_fb": {"": {}, "-sampled": {"sample_action": True}, "-persist": {"skill_persistence": 1.0}},
+              "mdn": {"": {}, "-sampled": {"sample_action": True}, "-persist": {"skill_persistence": 1.0}},
+              "bc": {"": {}}}  # fmt: skip
+BASELINE_ARMS = {f"{HEAD_NAMES[head]}{lr_name}{run_name}": {**({} if head == "latentfb" else {"head": head}), **lr,
+                                                              **run}
+                 for head, runs in EXECUTIONS.items() for lr_name, lr in (("", {}), ("-lr3e-4", {"optimizer_lr": 3e-4}))
+                 for run_name, run in runs.items()}  # fmt: skip
 # The reliability design every issue-17 preset below shares (ema's with an 80000-step cap, see ema_cap80k): LatentFB
 # against its arms on 4 tuning seeds and the tuning episodes, Gaussian noise on the quick σ grid, snapshots for
 # closed-loop selection. Each preset that reuses it runs with ema_cap80k's --work_dir, so its shipped models are shared.
@@ -207,6 +222,14 @@ PRESETS = {
     # their bf16 twins train seed-batched, all 8 at once (one chunk).
     "bf16": replace(RELIABILITY, seeds=tuple(range(26, 34)), seeds_per_chunk=8, numerics_rule=True,
                     arms={"LatentFB": {}, "LatentFB-bf16": {"train_bf16": True}}),
+    # Issue 43 item 3: BASELINE_ARMS on 3 tuning seeds no run has read (50 … 52), the reliability design without
+    # snapshots (the headline's models are plateau models), one seed a chunk so each finished seed is in the report.
+    "baselines": replace(RELIABILITY, seeds=(50, 51, 52), arms=BASELINE_ARMS, snapshot_every=0, seeds_per_chunk=1,
+                         best_rule=True),
+    "baselines_tiny": OptionsPreset(8, TINY_PLATEAU, (10, 11), {"gauss": (0.0, 0.3)}, 2, n_skills=4,
+                                    val_fraction=0.25, batch_size=32, workers=1, episode_seed=TUNING_SEED,
+                                    best_rule=True, arms={name: BASELINE_ARMS[name] for name in (
+                                        "LatentFB", "LatentFB-lr3e-4", "MDN", "MDN-sampled", "BC", "BC-lr3e-4")}),
     "bf16_tiny": OptionsPreset(8, TINY_PLATEAU, (10, 11), {"gauss": (0.0, 0.3)}, 2, n_skills=4, val_fraction=0.25,
                                batch_size=32, workers=1, episode_seed=TUNING_SEED, numerics_rule=True,
                                arms={"LatentFB": {}, "LatentFB-bf16": {"train_bf16": True}}),
@@ -219,8 +242,10 @@ PRESETS = {
 
 
 def arms(preset: OptionsPreset) -> dict[str, Arm]:
-    """Each arm's LatentFB at the shipped defaults, C = the preset's unless the arm sets it."""
-    return {name: shipped("latentfb", "dart", **{"n_skills": preset.n_skills, **extra})
+    """Each arm's head (its "head", else LatentFB) at the shipped defaults plus its options, C = the preset's unless
+    the arm sets it."""
+    return {name: shipped(extra.get("head", "latentfb"), "dart",
+                          **{"n_skills": preset.n_skills, **{k: v for k, v in extra.items() if k != "head"}})
             for name, extra in preset.arms.items()}  # fmt: skip
 
 

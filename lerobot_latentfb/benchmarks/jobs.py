@@ -269,7 +269,9 @@ def training_summary(run_dir: Path) -> dict[str, Any]:
     """Learning curve and plateau of one model, from its training_log.json."""
     log = json.loads((run_dir / "training_log.json").read_text())
     curve = [{k: row[k] for k in ("step", "loss", "val_loss", "val_action_mse")} for row in log["log"]]
-    return {**{k: log["settings"][k] for k in ("steps", "plateau_step", "kept_step", "episodes")}, "curve": curve}
+    batched = {"seed_batched": log["settings"]["seed_batched"]} if "seed_batched" in log["settings"] else {}
+    return {**{k: log["settings"][k] for k in ("steps", "plateau_step", "kept_step", "episodes")}, **batched,
+            "curve": curve}  # fmt: skip
 
 
 def robustness(paths: list[Path], names: list[str], env: EnvConfig, scales: tuple[float, ...], seed: int,

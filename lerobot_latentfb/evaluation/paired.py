@@ -570,3 +570,24 @@ def tuning_rule(
     winners = [name for name, row in rows.items() if row["clear_win"]]
     chosen = max(winners, key=lambda name: rows[name]["auc"]) if winners else default
     return {"chosen": chosen, "default": default, "rows": rows}
+
+
+def best_point_rule(candidates: Mapping[str, np.ndarray], scales: Sequence[float]) -> dict:
+    """A baseline at its best: of one head's candidates, the one with the highest mean AUC over its tuning seeds
+    and episodes. A point estimate, with no tie rule and no margin, so that a baseline is never handicapped by the
+    rule that picks its settings (LatentFB's departures, in contrast, need their seed-level interval above 0).
+
+    Args:
+        candidates: {label: success[T, S, E]}, the same E tuning episode seeds for each (T may differ).
+        scales: the σ grid.
+
+    Returns {"chosen": label, "rows": {label: {auc, per_seed_auc}}}, the AUCs as fractions.
+    """
+    x_scales = check_scales(scales)
+    checked = check_arms(candidates, x_scales, next(iter(candidates), ""))
+    weights = auc_weights(x_scales)
+    rows = {}
+    for name, x in checked.items():
+        per_seed = np.einsum("tse,s->t", x, weights) / x.shape[2]
+        rows[name] = {"auc": float(per_seed.mean()), "per_seed_auc": per_seed.tolist()}
+    return {"chosen": max(rows, key=lambda name: rows[name]["auc"]), "rows": rows}

@@ -11,6 +11,7 @@ import numpy as np
 from lerobot_latentfb.evaluation.paired import (
     FIX_MARGIN,
     auc_of_curves,
+    best_point_rule,
     collapse_fix_rule,
     compare,
     same_models_difference,
@@ -106,6 +107,8 @@ def reliability_targets(result: dict[str, Any], comps: dict[str, dict[str, Any]]
     replaces the shipped setting: its AUC gain over the reference exceeds what the run detects, CI above 0; a tie
     goes to the shipped setting. No verdict where a model hit the cap."""
     c, cap, missing = comps["gauss"], capped(result), missing_seeds(result)
+    if result.get("preset_config", {}).get("best_rule"):
+        return best_lines(result, c, cap, missing)
     lines = []
     for arm, row in c["arms"].items():
         if row["fixed"]:
@@ -127,6 +130,32 @@ def reliability_targets(result: dict[str, Any], comps: dict[str, dict[str, Any]]
         else:
             lines.append(tuning_decision(arm, c["reference"], d["auc"], bool(cap), missing))
     return lines + budget_decisions(result, bool(cap), missing)
+
+
+def best_lines(result: dict[str, Any], c: dict[str, Any], cap: list[str], missing: list[int]) -> list[str]:
+    """Baselines at their best (`paired.best_point_rule`): per baseline head, every candidate's mean tuning AUC and
+    the best, which its shipped defaults should take; LatentFB's candidates are departures, each decided against
+    the shipped LatentFB by its seed-level interval (`tuning_decision`). No verdict for a head with a model at the
+    step cap, and no decision while seeds of the design are missing."""
+    options, x = result["preset_config"]["arms"], arrays(result, "gauss")
+    heads: dict[str, list[str]] = {}
+    for arm in options:
+        heads.setdefault(options[arm].get("head", "latentfb"), []).append(arm)
+    lines = []
+    for head, names in heads.items():
+        if head == "latentfb":
+            lines += [tuning_decision(arm, c["reference"], c["comparisons"][arm]["auc"], bool(cap), missing)
+                      for arm in names if arm != c["reference"]]  # fmt: skip
+            continue
+        rule = best_point_rule({arm: x[arm] for arm in names}, result["scales"]["gauss"])
+        head_capped = [m for m in cap if result["models"].get(m) in names]
+        best = rule["chosen"]
+        told = (f"no verdict ({CAPPED})" if head_capped else f"no decision (a partial run: seeds {missing} not done)"
+                if missing else f"{best}: {head}'s shipped defaults take "
+                f"{ {k: v for k, v in options[best].items() if k != 'head'} or 'nothing new'}")  # fmt: skip
+        aucs = ", ".join(f"{arm} {100 * row['auc']:.1f}" for arm, row in rule["rows"].items())
+        lines.append(f"- {head} at its best (the highest mean tuning AUC, no tie rule): {aucs} → {told}")
+    return lines
 
 
 def fix_decision(result: dict[str, Any], arm: str, ref: str, is_capped: bool, missing: list[int]) -> str:
@@ -363,6 +392,16 @@ def two_seed_lines(result: dict[str, Any], comps: dict[str, dict[str, Any]]) -> 
     return [*lines, ""]
 
 
+def batched_note(result: dict[str, Any]) -> str:
+    """How many models trained in seed-batched runs, as their training logs say (logs before `seed_batched` logged
+    it say nothing, and then neither does this)."""
+    batched = [t["seed_batched"] for t in result["training"].values() if "seed_batched" in t]
+    if not batched:
+        return ""
+    return (f" ({len(batched)} of {len(result['training'])} models in `seed_batched` runs of {max(batched)} seeds at "
+            "most: the same training, vectorised)")  # fmt: skip
+
+
 def write_options_report(result: dict[str, Any], output_dir: Path) -> Path:
     p, comps = result["preset_config"], comparisons(result)
     n_train = result["n_train_episodes"]
@@ -376,6 +415,8 @@ def write_options_report(result: dict[str, Any], output_dir: Path) -> Path:
     lines = [
         "# FetchPush: LatentFB with the P law (eq. 2) vs the latent PI controller"
         if is_pi
+        else "# FetchPush: every head on the same tuning grid, each baseline at its best"
+        if p.get("best_rule")
         else f"# FetchPush: LatentFB at its shipped defaults vs {', '.join(options) or 'its options'} (issue 17 §2)",
         "",
         *header(result),
@@ -390,8 +431,8 @@ def write_options_report(result: dict[str, Any], output_dir: Path) -> Path:
             else "; ".join(f"{name} differs in {extra}" for name, extra in options.items())
         )
         + f"; the same data, training seeds {result.get('seeds_done', list(p['seeds']))} and protocol",
-        "- training: `training.train_in_memory` (since 0044e1e the seeds of one configuration as one `seed_batched` "
-        f"run: the same training, vectorised), batch {p['batch_size']}, to the held-out plateau (`training.Plateau`"
+        f"- training: `training.train_in_memory`{batched_note(result)}, batch {p['batch_size']}, to the held-out "
+        f"plateau (`training.Plateau`"
         f" {p['plateau']}): {len(steps) - len(cap)} of {len(steps)} models reached it (steps {min(steps)}–"
         f"{max(steps)}, mean {np.mean(steps):.0f})",
         f"- evaluation: {p['n_episodes']} episodes per σ on seeds {result['eval_seed']}…"
