@@ -13,6 +13,7 @@ from lerobot_latentfb.benchmarks.fetchpush_arms import settings_for
 from lerobot_latentfb.benchmarks.fetchpush_options import PRESETS
 from lerobot_latentfb.configuration_latentfb import LatentFBConfig
 from lerobot_latentfb.evaluation.paired import auc_of_curves
+from lerobot_latentfb.reports.intervals import tuning_decision
 from lerobot_latentfb.reports.options_report import (
     EXPERT,
     PI,
@@ -277,7 +278,7 @@ def test_a_selection_budget_twin_is_compared_with_its_arms_shipped_budget_on_the
     same = {**result, "outcomes": {"gauss": {**outcomes["gauss"], "LatentFB+closed-loop@30": outcomes["gauss"][
         "LatentFB+closed-loop"]}}}  # fmt: skip
     assert "AUC +0.0 [+0.0, +0.0]" in targets(same, comparisons(same))[-1]  # the same picks: no difference at all
-    assert targets(same, comparisons(same))[-1].endswith("(a tie goes to the shipped setting) (paired by model)")
+    assert targets(same, comparisons(same))[-1].endswith("(its interval does not lie above 0) (paired by model)")
 
 
 def test_the_selection_budget_run_reselects_the_shipped_models_of_both_lr_groups_runs():
@@ -371,3 +372,14 @@ def test_the_training_line_says_seed_batched_only_where_the_logs_do():
     assert batched_note({"training": logged}) == (" (2 of 3 models in `seed_batched` runs of 8 seeds at most: the "
                                                   "same training, vectorised)")  # fmt: skip
     assert batched_note({"training": {"b_s0": {}, "b_s1": {}}}) == ""  # logs from before it was logged: nothing
+
+
+def test_a_departure_is_adopted_on_its_interval_alone_never_on_detectable():
+    """A gain smaller than what the run detects, with its seed-level interval above 0, is adopted: 'detectable' is a
+    planning figure; an interval that reaches 0 keeps the shipped setting, however large the gain."""
+    small = {"difference": 0.024, "low": 0.001, "high": 0.048, "detectable": 0.033}
+    assert tuning_decision("B", "A", small, capped=False).endswith("→ adopt B")
+    wide = {"difference": 0.20, "low": -0.01, "high": 0.41, "detectable": 0.15}
+    assert tuning_decision("B", "A", wide, capped=False).endswith("→ keep A (its interval does not lie above 0)")
+    assert "no verdict" in tuning_decision("B", "A", small, capped=True)
+    assert "no decision" in tuning_decision("B", "A", small, capped=False, missing=[3])

@@ -23,6 +23,7 @@ from lerobot_latentfb.evaluation.paired import (
     mcnemar_exact,
     mcnemar_seed_pairs,
     same_models_difference,
+    tuning_rule,
     verdict,
 )
 from lerobot_latentfb.evaluation.stats import robustness_auc
@@ -451,3 +452,25 @@ def test_a_baseline_takes_its_best_point_estimate_with_no_tie_rule():
     )
     with pytest.raises(LatentFBError, match="arms"):
         best_point_rule({}, grid)
+
+
+def test_the_one_seed_tuning_rule_takes_a_baselines_best_and_a_departure_only_on_its_interval():
+    """One model per candidate, on the same 400 tuning episodes. For LatentFB a candidate replaces the default only
+    where its episode-level interval lies above 0, never on 'detectable': +5 points (50 episodes gained, 30 lost)
+    wins with its interval above 0 though below its 80%-power resolution. A baseline takes the highest AUC, however
+    small its lead."""
+    grid = [0.0, 0.1, 0.2, 0.3]
+    default = np.ones((1, 4, 400))
+    plus5 = default.copy()
+    default[0, :, :50] = 0  # 50 episodes only the candidate solves
+    plus5[0, :, 50:80] = 0  # 30 only the default solves
+    hair = default.copy()
+    hair[0, 1, 0] = 1.0  # one episode at one σ more: a lead far inside its interval
+    rule = tuning_rule({"default": default, "plus5": plus5}, grid, "default")
+    row = rule["rows"]["plus5"]
+    assert row["gain"] == pytest.approx(0.05) and row["low"] > 0 and row["gain"] < row["detectable"]
+    assert row["wins"] and rule["chosen"] == "plus5"
+    assert tuning_rule({"default": default, "hair": hair}, grid, "default")["chosen"] == "default"
+    assert tuning_rule({"default": default, "hair": hair}, grid, "default", baseline=True)["chosen"] == "hair"
+    both = tuning_rule({"default": default, "plus5": plus5, "hair": hair}, grid, "default", baseline=True)
+    assert both["chosen"] == "plus5"

@@ -215,12 +215,27 @@ def train_jobs(preset: Preset, root: Path, dart: Path, split: dict[str, list[int
             for seed in preset.seeds for name, spec in preset.policies.items()}  # fmt: skip
 
 
+def rule_text(chosen: dict[str, dict[str, Any]]) -> str:
+    """How the stored picks were made: runs before the rule changed stored rows with `clear_win` (a gain beyond what
+    the run detects); later ones `wins` (`paired.tuning_rule`: a peer at its best, latentfb on its interval)."""
+    old = any("clear_win" in row for c in chosen.values() for row in c["rule"].values())
+    if old:
+        return ("The first candidate is LeRobot's default; another replaced it only if its gain exceeded the "
+                "difference this one-seed run detects with 80% power (the rule when this run was made; today's "
+                "`paired.tuning_rule` takes a peer's best candidate). Episode-level, so the seed spread it cannot "
+                "see is larger still.")  # fmt: skip
+    return ("Each peer takes its candidate with the best tuning AUC (`paired.tuning_rule`: a baseline at its best, no "
+            "tie rule); latentfb's default, the first, stays unless another's gain has its interval above 0. "
+            "Episode-level, so the seed spread it cannot see is larger still.")  # fmt: skip
+
+
 def tune_execution(preset: Preset, root: Path, jobs: dict[str, TrainJob], clean: Path,
                    launcher: str) -> dict[str, dict[str, Any]]:  # fmt: skip
     """Per policy with execution candidates, the tuning rule (`paired.tuning_rule`) over them: training seed
     `preset.seeds[0]`'s model, every candidate on the tuning episodes (TUNING_SEED …, never evaluated) under the
-    first kind's grid; LeRobot's default (the first candidate) stays unless another wins by more than the run
-    detects. Returns {policy: {"chosen": label, "settings": its overrides, "rule": the rule's rows}}."""
+    first kind's grid; a peer takes its candidate with the best tuning AUC (a baseline at its best), latentfb's
+    default (the first candidate) stays unless another's gain has its interval above 0. Returns {policy: {"chosen":
+    label, "settings": its overrides, "rule": the rule's rows}}."""
     scales = preset.kinds[TARGET_KINDS[0]]
     candidates = [(name, label) for name, spec in preset.policies.items() for label in spec.execution]
     outs = {(name, label): root / "tuning" / f"{name}.{label}.json" for name, label in candidates}
@@ -234,7 +249,7 @@ def tune_execution(preset: Preset, root: Path, jobs: dict[str, TrainJob], clean:
             continue
         success = {label: np.asarray([json.loads(outs[(name, label)].read_text())["policies"][f"{name}.{label}"]
                                       ["episode_success"]]) for label in spec.execution}  # fmt: skip
-        rule = tuning_rule(success, scales, next(iter(spec.execution)))
+        rule = tuning_rule(success, scales, next(iter(spec.execution)), baseline=name != LATENTFB)
         chosen[name] = {"chosen": rule["chosen"], "settings": spec.execution[rule["chosen"]], "rule": rule["rows"]}
     return chosen
 
@@ -376,9 +391,7 @@ def execution_lines(result: dict[str, Any]) -> list[str]:
     tuning = result["execution"]
     lines = [f"## Execution, tuned (training seed 0's model, {tuning['kind']} AUC on episodes {tuning['tuning_seed']} "
              "…, never evaluated)", "",
-             "The first candidate is LeRobot's default; another replaces it only if its gain exceeds the difference "
-             "this one-seed run detects with 80% power (`paired.tuning_rule`; episode-level, so the seed spread it "
-             "cannot see is larger still).", "",
+             rule_text(tuning["chosen"]), "",
              "| policy | candidate | settings | tuning AUC | gain [95% CI] | detectable | chosen |",
              "|---" * 7 + "|"]  # fmt: skip
     for name, chosen in tuning["chosen"].items():

@@ -4,9 +4,9 @@ One command (`latentfb-bench --preset=study`) runs, resumably (finished models a
   1. data: clean scripted-expert demos and DART demos (noisy execution, clean labels), each with the last
      `val_fraction` of its episodes held out for the plateau criterion;
   2. tuning: every head gets the SAME number of configurations (`tuning[head]`), one training seed, trained on
-     DART demos to its held-out plateau, evaluated on the TUNING episode seeds; a configuration replaces the
-     head's default only if its AUC gain exceeds what the tuning run can detect (`paired.tuning_rule`), and the
-     execution options likewise, Algorithm 1's execution being the default;
+     DART demos to its held-out plateau, evaluated on the TUNING episode seeds; a baseline head takes its best
+     configuration, LatentFB's default stays unless a candidate's gain has its interval above 0
+     (`paired.tuning_rule`), and the execution options likewise, Algorithm 1's execution being the default;
   3. the main arms, each with `seeds` training seeds, to the plateau, evaluated on the EVAL episode seeds
      (never used for a decision), the same seeds for every arm and σ, with the scripted expert as a row;
   4. `study.json` with every per-episode outcome; STUDY.md and PNGs come from `study_report`.
@@ -99,12 +99,14 @@ def outcomes(results: dict[int, dict[str, Any]]) -> dict[str, Any]:
 def tuning_choice(
     tuned: dict[str, dict[str, Any]], candidates: dict[str, list[Arm]], scales, defaults: dict[str, str] | None = None
 ) -> dict[str, Any]:
-    """Per head, the tuning rule (`paired.tuning_rule`): the default configuration (the first listed, or
-    `defaults[head]`) stays unless a candidate's tuning AUC gain exceeds what the tuning run can detect."""
+    """Per head, the tuning rule (`paired.tuning_rule`): a baseline head takes its candidate with the best tuning AUC;
+    LatentFB's default configuration (the first listed, or `defaults[head]`) stays unless a candidate's gain has its
+    interval above 0."""
     chosen = {}
     for head, arms in candidates.items():
         default = (defaults or {}).get(head, arms[0].label)
-        rule = tuning_rule({a.label: np.asarray(tuned[a.label]["episode_success"]) for a in arms}, scales, default)
+        rule = tuning_rule({a.label: np.asarray(tuned[a.label]["episode_success"]) for a in arms}, scales, default,
+                           baseline=head != "latentfb")  # fmt: skip
         best = next(a for a in arms if a.label == rule["chosen"])
         chosen[head] = {
             "settings": [list(kv) for kv in best.model.settings],

@@ -536,22 +536,26 @@ def tuning_rule(
     default: str,
     alpha: float = 0.05,
     power: float = 0.8,
+    baseline: bool = False,
 ) -> dict:
-    """The configuration a tuning run picks: the default (Algorithm 1's setting) stays unless a candidate's AUC gain
-    over it exceeds what the tuning run can detect; ties go to the default.
+    """The configuration a one-seed tuning run picks. A baseline (`baseline`: every head but LatentFB, and the peers)
+    takes its best point estimate, the candidate with the highest tuning AUC: no tie rule may handicap it. For
+    LatentFB a candidate is a departure: it replaces the default only where the interval of its gain lies above 0.
 
     A tuning run trains one model per candidate (one training seed) and evaluates every candidate on the same
-    tuning episode seeds. With one seed there is no seed-level interval, so its resolution is the episode-level
-    one: both models are taken as fixed (`crossed_interval` with the episode term only) and a gain must exceed the
-    difference that design detects with probability `power` (`detectable_difference`). That is the least a win
-    must show; the seed spread, which the tuning run cannot see, is larger still.
+    tuning episode seeds. With one seed there is no seed-level interval, so the interval is the episode-level one:
+    both models are taken as fixed (`crossed_interval` with the episode term only); the seed spread, which such a run
+    cannot see, is larger still. 'detectable' (`detectable_difference` at `power`) is reported as the run's
+    resolution, never used as a threshold.
 
     Args:
         candidates: {label: success[1, S, E]}, the same E tuning episode seeds for each.
         scales: the σ grid.
         default: the label of the default configuration, one of `candidates`.
+        baseline: pick by point estimate (a baseline) instead of by the interval (a LatentFB departure).
 
-    Returns {"chosen": label, "default": default, "rows": {label: {auc, gain, low, high, detectable, clear_win}}}.
+    Returns {"chosen": label, "default": default, "rows": {label: {auc, gain, low, high, detectable, wins}}}, `wins`
+    the interval's lying above 0.
     """
     x_scales = check_scales(scales)
     checked = check_arms(candidates, x_scales, default)
@@ -561,14 +565,17 @@ def tuning_rule(
     for name, y in tables.items():
         if name == default:
             rows[name] = {"auc": float(y.mean()), "gain": 0.0, "low": None, "high": None, "detectable": None,
-                          "clear_win": False}  # fmt: skip
+                          "wins": False}  # fmt: skip
             continue
         d = crossed_interval(y, tables[default], alpha, b_fixed=True, a_fixed=True, bounds=(-1.0, 1.0))
         resolution = detectable_difference(d["se"], d["df"], alpha, power)
         rows[name] = {"auc": float(y.mean()), "gain": d["mean"], "low": d["low"], "high": d["high"],
-                      "detectable": resolution, "clear_win": bool(d["mean"] > resolution)}  # fmt: skip
-    winners = [name for name, row in rows.items() if row["clear_win"]]
-    chosen = max(winners, key=lambda name: rows[name]["auc"]) if winners else default
+                      "detectable": resolution, "wins": bool(d["low"] is not None and d["low"] > 0)}  # fmt: skip
+    if baseline:
+        chosen = max(rows, key=lambda name: rows[name]["auc"])
+    else:
+        winners = [name for name, row in rows.items() if row["wins"]]
+        chosen = max(winners, key=lambda name: rows[name]["auc"]) if winners else default
     return {"chosen": chosen, "default": default, "rows": rows}
 
 

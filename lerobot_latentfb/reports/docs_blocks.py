@@ -66,20 +66,39 @@ def which_head(root: Path = ROOT) -> tuple[str, str]:
         members = [r for name, r in runs.items() if name.startswith(prefix)]
         arms[label] = np.asarray([r["episode_success"] for r in members], float)
     c = compare(arms, result["noise_scales"], reference="MDN(20)")
-    lines = ["| `--policy.head` | AUC [95% CI] | success at σ=0 [95% CI] | collapsed seeds | pick it for |",
-             "|---|---|---|---|---|"]  # fmt: skip
+    lines = ["| `--policy.head` | AUC [95% CI] | success at σ=0 [95% CI] | collapsed seeds [95% CI of the rate] | "
+             "AUC of the other seeds | pick it for |", "|---|---|---|---|---|---|"]  # fmt: skip
     for head, (label, _, why) in HEADS.items():
         arm = c["arms"][label]
         s0, auc, col = arm["rows"][0], arm["auc"], arm["collapse"]
+        good = "—" if col["good_seed_auc"] is None else f"{100 * col['good_seed_auc']:.1f}"
         lines.append(f"| `{head}` | {interval(auc['mean'], auc['low'], auc['high'])} | "
-                     f"{interval(s0['mean'], s0['low'], s0['high'])} | {col['collapsed']} of {col['n_seeds']} | "
-                     f"{why} |")  # fmt: skip
+                     f"{interval(s0['mean'], s0['low'], s0['high'])} | {col['collapsed']} of {col['n_seeds']} "
+                     f"[{100 * col['rate_low']:.0f}%, {100 * col['rate_high']:.0f}%] | {good} | {why} |")  # fmt: skip
     scales = ", ".join(f"{s:g}" for s in result["noise_scales"])
     lines += ["", f"FetchPush, {len(result['preset_config']['seeds'])} training seeds per head, every model at its "
               f"held-out plateau, AUC over σ ∈ [{scales}] × the demos' std, in %, commit {result['commit']} "
               f"(`latentfb-bench --preset=headline`). A collapsed seed: success at σ=0 below 90% or AUC below 60 "
-              "(`paired.collapse_summary`)."]  # fmt: skip
+              "(`paired.collapse_summary`). A head whose seeds split into collapsed and good ones is read by its "
+              "two groups: its mean and that mean's interval lie between them, where no seed lies."]  # fmt: skip
     return HEADLINE, "\n".join(lines)
+
+
+def coverage(root: Path = ROOT) -> tuple[str, str]:
+    """docs/statistics.md's coverage summary, from the coverage benchmark's results: how many scenarios are nominal
+    and their range, then every scenario expected or found otherwise, with its coverage."""
+    source = "benchmarks/statistics/coverage.json"
+    result = json.loads((root / source).read_text())
+    rows, (low, high) = result["rows"], result["nominal"]
+    nominal = [r["coverage"] for r in rows if r["expect"] == "nominal"]
+    cfg = result["preset_config"]
+    lines = [f"{len(nominal)} scenarios are expected nominal (coverage in [{low}, {high}]), at 8 and 16 seeds per "
+             f"arm: they cover {min(nominal):.3f}–{max(nominal):.3f}. The others, each with its pooled coverage over "
+             f"{len(cfg['generator_seeds'])} × {cfg['n_studies']} simulated studies (commit {result['commit']}):", "",
+             "| interval | coverage | expected | as expected |", "|---|---|---|---|"]  # fmt: skip
+    lines += [f"| {r['name']} | {r['coverage']:.3f} | {r['expect']} | {'yes' if r['as_expected'] else '**no**'} |"
+              for r in rows if r["expect"] != "nominal"]  # fmt: skip
+    return source, "\n".join(lines)
 
 
 def _value(x: Any) -> str:
@@ -152,7 +171,8 @@ def config_fields(root: Path = ROOT) -> tuple[str, str]:
     return CONFIG, "\n".join(lines)
 
 
-RENDERERS: dict[str, Callable[[Path], tuple[str, str]]] = {"which-head": which_head, "config-fields": config_fields}
+RENDERERS: dict[str, Callable[[Path], tuple[str, str]]] = {"which-head": which_head, "config-fields": config_fields,
+                                                            "coverage": coverage}  # fmt: skip
 BLOCK = re.compile(r"^<!-- BEGIN (?P<name>[\w-]+) \(rendered by .*?\) -->\n.*?^<!-- END (?P=name) -->$", re.S | re.M)
 
 

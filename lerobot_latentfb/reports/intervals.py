@@ -35,12 +35,13 @@ def difference(d: dict[str, Any]) -> str:
 
 
 def tuning_decision(arm: str, reference: str, auc: dict[str, Any], capped: bool, missing: Sequence[int] = ()) -> str:
-    """The seed-level tuning rule's line for one candidate arm against the shipped setting: adopt it only where its
-    AUC gain exceeds what the run detects and its interval lies above 0; a tie goes to the shipped setting; no
-    verdict where a model stopped at the step cap, and no decision while training seeds of the design are `missing`
-    (the rule decides on the seeds set before the run, never on a part it happened to stop at)."""
-    wins = auc["detectable"] is not None and auc["difference"] > auc["detectable"] and (auc["low"] or 0.0) > 0
-    pick = f"adopt {arm}" if wins else f"keep {reference} (a tie goes to the shipped setting)"
+    """The seed-level tuning rule's line for one candidate arm against the shipped setting: adopt it only where the
+    seed-level interval of its AUC gain lies above 0; otherwise the shipped setting stays. 'detectable' is shown
+    beside it as the run's resolution, never as a threshold. No verdict where a model stopped at the step cap, and
+    no decision while training seeds of the design are `missing` (the rule decides on the seeds set before the run,
+    never on a part it happened to stop at)."""
+    wins = auc["low"] is not None and auc["low"] > 0
+    pick = f"adopt {arm}" if wins else f"keep {reference} (its interval does not lie above 0)"
     if capped:
         told = f"no verdict ({CAPPED})"
     elif missing:

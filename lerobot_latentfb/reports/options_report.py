@@ -104,8 +104,8 @@ def per_seed_auc(c: dict[str, Any], arm: str, result: dict[str, Any], kind: str)
 def reliability_targets(result: dict[str, Any], comps: dict[str, dict[str, Any]]) -> list[str]:
     """Issue 17 §2, for every arm of a run without a PI arm: the training-seed SD of its Gaussian AUC ≤ 3 points
     (with the SD's chi-square 95% interval: 4 seeds pin an SD only to within a factor of ~3), and whether an option
-    replaces the shipped setting: its AUC gain over the reference exceeds what the run detects, CI above 0; a tie
-    goes to the shipped setting. No verdict where a model hit the cap."""
+    replaces the shipped setting: the seed-level interval of its AUC gain over the reference lies above 0
+    (`tuning_decision`). No verdict where a model hit the cap."""
     c, cap, missing = comps["gauss"], capped(result), missing_seeds(result)
     if result.get("preset_config", {}).get("best_rule"):
         return best_lines(result, c, cap, missing)

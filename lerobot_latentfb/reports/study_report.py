@@ -242,7 +242,7 @@ def tuning_lines(result: dict[str, Any], key: str, what: str) -> list[str]:
         labels = list(c["scores"])
         default = rule_default(key, head, labels, c.get("default"))
         outcomes = {label: np.asarray(result["tuning"][label]["episode_success"], float) for label in labels}
-        rule = tuning_rule(outcomes, result["noise_scales"], default)
+        rule = tuning_rule(outcomes, result["noise_scales"], default, baseline=head != "latentfb")
         for label in labels:
             row = rule["rows"][label]
             gain = "default" if label == default else difference({"difference": row["gain"], **row})
@@ -279,11 +279,13 @@ def write_study(result: dict[str, Any], output_dir: Path) -> Path:
         "",
         "## Tuning (tuning seeds)",
         "",
-        "The tuning rule: a configuration replaces the head's default only if its AUC gain exceeds what the tuning "
-        "run can detect (one training seed: the paired episode-level resolution at 80% power, "
-        "`paired.tuning_rule`); ties go to the default. 'when run': what the study chose when it ran (by AUC "
-        "alone, before the rule, for study.json files without `rule`); 'rule': what the rule chooses from the "
-        "same outcomes, which `HEAD_DEFAULTS` follows.",
+        "The tuning rule (`paired.tuning_rule`): a baseline head (BC, MDN, MDN+FB) takes its configuration with the "
+        "best tuning AUC, a point estimate with no tie rule; LatentFB's default stays unless a candidate's gain has "
+        "its interval above 0 (one training seed: the paired episode-level interval; 'detectable' is its "
+        "resolution at 80% power, never a threshold). 'when run': what the study chose when it ran (by AUC alone "
+        "before any rule, for study.json files without `rule`; later by an earlier rule that asked a gain to "
+        "exceed 'detectable'); 'rule': what today's rule chooses from the same outcomes. One tuning seed: "
+        "`HEAD_DEFAULTS` follows the 3-seed `--preset=baselines` run instead, once it is complete.",
         "",
         *tuning_lines(result, "chosen", "configuration"),
         "",

@@ -9,6 +9,7 @@
     latentfb-bench --benchmark=multitask --preset=default # benchmarks/multitask: MetaWorld MT10, one policy per head
     latentfb-bench --benchmark=latency --preset=default   # benchmarks/latency.md: select_action and training speed
     latentfb-bench --benchmark=soak --preset=default      # benchmarks/soak.md: non-finite values over 10k steps
+    latentfb-bench --benchmark=coverage                   # benchmarks/statistics: the intervals' coverage, simulated
     latentfb-bench --index                                # benchmarks/README.md: the index of every committed result
 
 The benchmarks and their presets are `lerobot_latentfb.benchmarks.BENCHMARKS`. Writes the results JSON, the
@@ -28,7 +29,7 @@ from lerobot_latentfb.scripts.cli import guarded, parse
 
 @dataclass
 class BenchConfig:
-    benchmark: str = "fetchpush"  # fetchpush | skills | writing | multitask | latency | soak
+    benchmark: str = "fetchpush"  # one of lerobot_latentfb.benchmarks.BENCHMARKS (fetchpush, lasa, coverage, ...)
     preset: str | None = None  # default: the benchmark's (fetchpush: quick; skills, writing: default)
     output_dir: Path | None = None  # default: the benchmark's for the preset (benchmarks/<benchmark>/...)
     work_dir: Path | None = None  # datasets + checkpoints; default outputs/bench/<benchmark>
