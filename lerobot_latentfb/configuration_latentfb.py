@@ -26,24 +26,25 @@ VISION_BACKBONES = ("resnet18", "resnet34", "small_cnn")  # backbones.ImageEncod
 
 # Each head's shipped defaults for the fields left None below, from the FetchPush study's TUNING seeds, trained on
 # DART demos at batch 256 (benchmarks/fetchpush/study/STUDY.md, "Tuning"; the eval seeds made no decision). Every
-# head had the same budget: 3 training configurations, then 3 executions. Chosen under the tuning rule
-# (`paired.tuning_rule`, STUDY.md "rule"): a setting replaces the default (the study's starting point, Algorithm 1's
-# execution) only if its tuning gain exceeds what the one-seed tuning run can detect; ties go to the default.
+# head had the same budget: 3 training configurations, then 3 executions, one tuning seed. Chosen under an earlier
+# rule that asked a gain to exceed what the run detects; docs/statistics.md says why it is gone. `--preset=baselines`
+# re-derives the baselines' values on 3 tuning seeds (each at its best point estimate); until it is complete, these
+# stay.
 HEAD_DEFAULTS = {
     # ELBO weights recon 0.1, KL(z) 0.1 over the paper's 1, 1 (−68 points: the 28-d reconstruction term swamps the
     # 3-d action term); lr 1e-3 (3e-4: −30); z ~ q(z|o), as Algorithm 1 prints it (the mean z: −4.0, a tie).
     "latentfb": {"optimizer_lr": 1e-3, "hidden_dims": (256, 256), "recon_weight": 0.1, "kl_z_weight": 0.1,
                  "sample_latent": True, "sample_action": False, "skill_persistence": 0.0},
-    # The rule resets both earlier picks: lr 3e-4 won by +7.7 where 8.4 was detectable, persistence 1 nat by +1.0
+    # The earlier rule reset both earlier picks: lr 3e-4 won by +7.7 where 8.4 was detectable, persistence 1 nat by +1.0
     # where 5.3 was (and lost on the eval seeds, STUDY.md (d)): lr 1e-3 and Algorithm 1's argmax skill.
     "mdn_fb": {"optimizer_lr": 1e-3, "hidden_dims": (256, 256), "recon_weight": 1.0, "kl_z_weight": 1.0,
                "sample_latent": False, "sample_action": False, "skill_persistence": 0.0},
-    # The rule resets both earlier picks too: lr 3e-4 won by +7.0 where 7.6 was detectable, the sampled action by +1.0
+    # The earlier rule reset both picks too: lr 3e-4 won by +7.0 where 7.6 was detectable, the sampled action by +1.0
     # where 6.1 was: lr 1e-3 and Algorithm 1's mean action. Results made before (the quick benchmark, the committed
     # demo models, LASA, MT10, segmentation, peers) ran MDN at lr 3e-4 with the sampled action; `make demo` says so.
     "mdn": {"optimizer_lr": 1e-3, "hidden_dims": (256, 256), "recon_weight": 1.0, "kl_z_weight": 1.0,
             "sample_latent": False, "sample_action": False, "skill_persistence": 0.0},
-    # The rule resets 512×512 (+16.7 where 17.4 was detectable) to 256×256; lr 1e-3.
+    # The earlier rule reset 512×512 (+16.7 where 17.4 was detectable) to 256×256; lr 1e-3.
     "bc": {"optimizer_lr": 1e-3, "hidden_dims": (256, 256), "recon_weight": 1.0, "kl_z_weight": 1.0,
            "sample_latent": False, "sample_action": False, "skill_persistence": 0.0},
 }  # fmt: skip
