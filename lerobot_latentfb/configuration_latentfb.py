@@ -1,5 +1,6 @@
 """Configuration of the latentfb policy and its baselines (one flag: `--policy.head`)."""
 
+import math
 from dataclasses import dataclass, field
 
 from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
@@ -60,7 +61,7 @@ EXECUTION_KEYS = ("sample_latent", "sample_action", "skill_persistence", "integr
 # behaviour keeps every cached model, while recon_cameras (added with a new default, False) does not.
 PRE_FIELD_VALUES = {"recon_cameras": True, "optimizer_grad_clip_norm": 10.0, "switcher_lr_scale": 1.0,
                     "feedback_lr_scale": 1.0, "switcher_hidden_dims": [], "switcher_balance": 0.0,
-                    "train_bf16": False}  # fmt: skip
+                    "train_bf16": False, "goal_descent_weight": 0.0}  # fmt: skip
 # Fields that change what a training run logs or says, never its weights: a cached model is reused whatever they were.
 NOT_TRAINING_FIELDS = ("switch_miss_warning",)
 
@@ -190,6 +191,11 @@ class LatentFBConfig(PreTrainedConfig):
     # its posterior skills' batch usage^(−β) (`equations.skill_balance_weights`), so the few frames where the demo hands
     # over to a rare skill are not drowned out by the frames of the common ones. latentfb only (its KL(δ) term).
     switcher_balance: float = 0.0  # β ≥ 0; 0 = eq. 14's unweighted term, 1 = inverse usage
+    # Not in the paper (the same issue, goal-reaching skills): no push skill's law K_c(g_c − z) stopped at the goal, so
+    # stopping was left to the switcher. This weighs a penalty on demo transitions that move the latent away from the
+    # active skills' goals (`equations.goal_descent_penalty`), so that a skill's goal is where its segments head.
+    # Training reads each frame with its predecessor; feedback heads (latentfb, mdn_fb), the P law, no history.
+    goal_descent_weight: float = 0.0  # λ_V ≥ 0; 0 = off (eq. 14 alone)
 
     # Execution (Algorithm 1).
     sample_latent: bool | None = None  # z ~ q(z|o) instead of its mean μ(o) (Algorithm 1 samples; HEAD_DEFAULTS)
@@ -359,6 +365,19 @@ class LatentFBConfig(PreTrainedConfig):
         if not (isinstance(self.switcher_balance, int | float) and self.switcher_balance >= 0):
             raise LatentFBError("policy.switcher_balance", "β ≥ 0", repr(self.switcher_balance),
                                 "pass e.g. --policy.switcher_balance=0.5 (0 = off)")  # fmt: skip
+        if not (isinstance(self.goal_descent_weight, int | float) and math.isfinite(self.goal_descent_weight)
+                and self.goal_descent_weight >= 0):  # fmt: skip
+            raise LatentFBError("policy.goal_descent_weight", "λ_V ≥ 0 (finite)", repr(self.goal_descent_weight),
+                                "pass e.g. --policy.goal_descent_weight=1 (0 = off)")  # fmt: skip
+        if self.goal_descent_weight and (self.head not in ("latentfb", "mdn_fb") or self.controller != "p"
+                                         or self.n_obs_steps > 1 or self.uses_task):  # fmt: skip
+            raise LatentFBError("policy.goal_descent_weight", "0 unless a feedback head (latentfb, mdn_fb) with the P "
+                                "law, without a history or a task encoder",
+                                f"{self.goal_descent_weight!r} with head={self.head!r}, "
+                                f"controller={self.controller!r}, n_obs_steps={self.n_obs_steps}, "
+                                f"task_encoder={self.task_encoder!r}",
+                                "drop --policy.goal_descent_weight, or train latentfb with controller=p, "
+                                "n_obs_steps=1 and no task")  # fmt: skip
         for key in ("kl_warmup_steps", "kl_free_bits", "switcher_balance"):
             if getattr(self, key) and self.head != "latentfb":
                 raise LatentFBError(f"policy.{key}", "0 unless head=latentfb (its KL(z), KL(δ) terms)",
@@ -425,8 +444,10 @@ class LatentFBConfig(PreTrainedConfig):
 
     @property
     def window_steps(self) -> int:
-        """Frames per training sample: the LSTM history, the PI integral's window, or 1."""
-        return self.integral_window if self.controller == "pi" else self.n_obs_steps
+        """Frames per training sample: the LSTM history, the PI integral's window, the goal-descent pair, or 1."""
+        if self.controller == "pi":
+            return self.integral_window
+        return 2 if self.goal_descent_weight else self.n_obs_steps
 
     @property
     def has_skills(self) -> bool:
@@ -488,6 +509,10 @@ class LatentFBConfig(PreTrainedConfig):
                 f"keys {sorted(self.input_features)}",
                 "use a dataset with a low-dimensional state or a camera feature",
             )
+        if self.goal_descent_weight and self.image_keys:
+            raise LatentFBError("policy.goal_descent_weight", "0 with cameras (the pair of frames is read on the state "
+                                "alone)", f"{self.goal_descent_weight!r} with cameras {self.image_keys}",
+                                "drop --policy.goal_descent_weight")  # fmt: skip
         shapes = {k: tuple(self.input_features[k].shape) for k in self.image_keys}
         for key, shape in shapes.items():
             if len(shape) != 3 or shape[0] != 3:

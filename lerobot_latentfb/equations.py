@@ -115,6 +115,21 @@ def skill_balance_weights(posterior: Tensor, beta: float) -> Tensor:
     return weights / weights.mean()
 
 
+def goal_descent_penalty(z_previous: Tensor, z: Tensor, goals: Tensor, responsibility: Tensor,
+                         valid: Tensor) -> Tensor:  # fmt: skip
+    """A Lyapunov-style condition on a demo transition (not in the paper; issue "No collapsed seed", goal-reaching
+    skills): under eq. 2 the law K_c(g_c − z) vanishes only at z = g_c, so a skill stops where its latent reaches its
+    goal. With V_c(z) = ‖g_c − z‖², the frame's active skills should not move the latent away from their goals:
+
+        penalty_b = valid_b · Σ_c r_{b,c} · max(0, V_c(z_b) − V_c(z_previous_b)),
+
+    z_previous (B, S) and z (B, S) the latents of frames t − 1 and t, goals (C, S), r (B, C) the skills' shares at
+    frame t (the posterior, detached by the caller), valid (B,) 1 where frame t − 1 is in the episode → (B,)."""
+    v_now = (goals.unsqueeze(0) - z.unsqueeze(-2)).pow(2).sum(-1)  # (B, C)
+    v_before = (goals.unsqueeze(0) - z_previous.unsqueeze(-2)).pow(2).sum(-1)
+    return valid * (responsibility * torch.relu(v_now - v_before)).sum(-1)
+
+
 def kl_warmup_factor(step: int, steps: int) -> float:
     """KL warm-up (Bowman et al. 2016, "Generating Sentences from a Continuous Space"; not in the paper, issue 17): the
     KL(z) weight at training step t ≥ 1 is β_t = min(1, t / N) times its own, so early steps fit the actions and the

@@ -83,6 +83,7 @@ class SkillHead(nn.Module):
         # Buffers only when on, so every other checkpoint keeps its state dict (the format fixtures).
         self.kl_free_bits, self.kl_warmup_steps = config.kl_free_bits, config.kl_warmup_steps
         self.switcher_balance = config.switcher_balance
+        self.goal_descent_weight = config.goal_descent_weight  # (feedback heads, the P law: the config checks it)
         if self.kl_warmup_steps:
             self.register_buffer("kl_step", torch.zeros((), dtype=torch.long))  # training batches seen
         self.kmeans_goals = config.goal_init == "kmeans"  # (feedback heads only: the config checks it)
@@ -166,9 +167,19 @@ class SkillHead(nn.Module):
         return (self.n_samples, *leading, self.latent_dim) if self.variational else None
 
     def loss(
-        self, h: Tensor, obs: Tensor, action: Tensor, valid: Tensor | None = None, noise: Tensor | None = None
+        self,
+        h: Tensor,
+        obs: Tensor,
+        action: Tensor,
+        valid: Tensor | None = None,
+        noise: Tensor | None = None,
+        previous: tuple[Tensor, Tensor] | None = None,
     ) -> tuple[Tensor, dict]:
         """Per-sample loss (B,) and per-sample terms: −ELBO (eq. 14) for SW, else −eq. 1.
+
+        `previous`: the features (B, F) of each sample's preceding frame and (B,) 1 where it is in the episode; with
+        goal_descent_weight λ_V > 0 the loss adds λ_V · `equations.goal_descent_penalty` on the encoder means of the
+        two frames, the skills weighted by the current frame's posterior (detached), logged as `goal_descent`.
 
         `noise`: the ε of `noise_shape`, drawn by the caller (a seed-batched run draws each member's from its own
         generator, outside the vectorised step); None draws it here from the global generator, the same numbers.
@@ -190,7 +201,8 @@ class SkillHead(nn.Module):
             comp_ll = eq.diag_gaussian_log_prob(action.unsqueeze(-2), means, stds)
             log_lik = eq.mixture_log_likelihood(log_prior, comp_ll)
             self.track_training_mass(log_prior, comp_ll)
-            return -log_lik, {"action_log_lik": log_lik}
+            terms = {"action_log_lik": log_lik}
+            return -log_lik + self.goal_descent(previous, mean, log_prior, comp_ll, terms), terms
 
         integral = None
         if noise is None:
@@ -216,7 +228,20 @@ class SkillHead(nn.Module):
         objective = sum(sign[k] * self.weights[k] * optimised[k] for k in sign)  # the ELBO when all weights are 1
         terms["elbo"] = sum(sign[k] * terms[k] for k in sign)  # always the unweighted ELBO, for the log
         terms["action_log_lik"] = eq.mixture_log_likelihood(log_prior, comp_ll).mean(0)
-        return -objective, terms
+        return -objective + self.goal_descent(previous, mean, log_prior, comp_ll, terms), terms
+
+    def goal_descent(self, previous: tuple[Tensor, Tensor] | None, mean: Tensor, log_prior: Tensor, comp_ll: Tensor,
+                     terms: dict[str, Tensor]) -> Tensor | float:  # fmt: skip
+        """λ_V times the goal-descent penalty (B,) of `loss`, logged into `terms`; 0 when it is off."""
+        if previous is None or not self.goal_descent_weight:
+            return 0.0
+        features, valid = previous
+        responsibility = eq.skill_log_posterior(log_prior, comp_ll).exp().detach()
+        if responsibility.ndim == 3:  # (N, B, C): the posterior of each z sample, averaged
+            responsibility = responsibility.mean(0)
+        penalty = eq.goal_descent_penalty(self.encoder(features), mean, self.goals, responsibility, valid)
+        terms["goal_descent"] = penalty
+        return self.goal_descent_weight * penalty
 
     def optimised_kl_z(self, kl_z_dims: Tensor, kl_z: Tensor) -> Tensor:
         """The KL(z) term the optimizer sees (B,): eq. 14's, under free bits (`eq.free_bits_kl`) and the warm-up's

@@ -58,7 +58,7 @@ class LatentFB(nn.Module):
 
     def features(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
         """The current observation vector o (B, D) and the backbone features h."""
-        obs = self.backbone.observation_vector(batch)
+        obs = self.pair_current(self.backbone.observation_vector(batch))
         if not self.has_context:
             return self.backbone.current_observation(obs), self.backbone(obs)
         obs, trunk_input = self.observation(obs, batch)
@@ -76,7 +76,8 @@ class LatentFB(nn.Module):
             if not self.config.has_skills:
                 per_sample, terms = self.head.loss(h, obs, batch[ACTION])
             else:
-                per_sample, terms = self.head.loss(h, obs, batch[ACTION], *valid, noise=noise)
+                per_sample, terms = self.head.loss(h, obs, batch[ACTION], *valid, noise=noise,
+                                                   previous=self.previous_frame(batch))  # fmt: skip
         return per_sample.float(), {name: value.float() for name, value in terms.items()}
 
     def act(
@@ -91,6 +92,7 @@ class LatentFB(nn.Module):
         n_obs_steps of them (B, T, D) for the history encoder; cameras and the task are read from `batch`.
         `previous_skill` is the last step's (hysteresis), `past` the PI integral's last W − 1 latents; a PI policy
         given a window of frames (B, W, D) (the held-out metrics) reads its past from those frames instead."""
+        obs = self.pair_current(obs)
         if self.has_context:
             obs = self.observation(obs, batch)[1]
         cfg, h = self.config, self.backbone(obs)
@@ -99,6 +101,19 @@ class LatentFB(nn.Module):
             h = h[:, -1]
         return self.head.act(h, cfg.sample_latent, cfg.skill_selection, cfg.sample_action, previous_skill,
                              cfg.skill_persistence, past)  # fmt: skip
+
+    def pair_current(self, obs: Tensor) -> Tensor:
+        """goal_descent_weight > 0 trains on (previous, current) frame pairs (B, 2, D): everything but its penalty
+        reads the current frame alone, as a P-law policy does (`select_action` gets (B, D) as it is)."""
+        return obs[:, -1] if self.config.goal_descent_weight and obs.ndim == 3 else obs
+
+    def previous_frame(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor] | None:
+        """The goal-descent penalty's preceding frame: its backbone features (B, F) and (B,) 1 where it is inside the
+        episode; None when the penalty is off or the batch holds single frames (an evaluation's)."""
+        obs = self.backbone.observation_vector(batch)
+        if not self.config.goal_descent_weight or obs.ndim != 3:
+            return None
+        return self.backbone(obs[:, 0]), self.window_valid(batch)[:, 0]
 
     def window_valid(self, batch: dict[str, Tensor]) -> Tensor:
         """(B, W) 1.0 for the window's frames inside the episode, from LeRobot's `<state key>_is_pad` (all 1 without

@@ -53,9 +53,10 @@ def dataset(switching_dataset):
 
 
 @pytest.mark.parametrize(("head", "controller"), [("latentfb", "p"), ("mdn_fb", "p"), ("mdn", "p"), ("bc", "p"),
-                                                  ("latentfb", "pi"), ("mdn_fb", "pi")])  # fmt: skip
+                                                  ("latentfb", "pi"), ("mdn_fb", "pi"),
+                                                  ("latentfb", "goal_descent")])  # fmt: skip
 def test_every_member_is_its_seed_trained_alone(dataset, tmp_path, head, controller):
-    extra = {"controller": controller} if controller == "pi" else {}
+    extra = {"pi": {"controller": "pi"}, "goal_descent": {"goal_descent_weight": 1.0}}.get(controller, {})
     alone, batched = both(dataset, tmp_path, lambda: config(head, **extra))
     for a, b in zip(alone, batched, strict=True):
         assert relative_gap(a, b) < REL
