@@ -48,10 +48,23 @@ def test_every_results_file_has_a_row(tmp_path, names):
     files = ri.find_results(BENCHMARKS, names)
     assert len(files) >= 30 and Path("lasa/results.json") in files and Path("fetchpush/study/study.json") in files
     assert Path("fetchpush/study/study_report.json") not in files  # the study's report data, not a results file
+    # the archive's results are found too, at any depth (a superseded folder inside a superseded one)
+    assert Path("archive/lasa/superseded_min3000/results.json") in files
+    assert Path("archive/multitask/image_seeds/superseded_recon_cameras_true/first_run/results.json") in files
     committed = (BENCHMARKS / "README.md").read_text()
     for rel in files:
         shown = f"({rel.as_posix()})" if rel.parent == Path(".") else f"({rel.parent.as_posix()}/) {rel.name}"
         assert shown in committed, f"{rel} has no row in benchmarks/README.md"
+    assert "| [archive/lasa/superseded_min3000/](archive/lasa/superseded_min3000/) results.json | lasa / default | " \
+           "superseded by [lasa](lasa/) |" in committed  # fmt: skip
+    # every result folder (one holding a report) has a results file, so a row
+    reports = {
+        p.parent.relative_to(BENCHMARKS) for p in BENCHMARKS.rglob("*.md") if p.name not in ("README.md", "WHY.md")
+    }
+    assert Path("archive/lasa/superseded_min3000") in reports
+    assert not sorted(reports - {rel.parent for rel in files}), "a result folder without a results file (so no row)"
+    # superseded_* folders live under archive/ only
+    assert not [p for p in BENCHMARKS.rglob(ri.SUPERSEDED + "*") if ri.ARCHIVE not in p.relative_to(BENCHMARKS).parts]
     # a copy of the folders with one more result: the render over it has a row for it, the committed file has not
     root = tmp_path / "benchmarks"
     for rel in files:
@@ -78,6 +91,16 @@ def test_status_rule():
     assert ri.status_of(Path("multitask/a/superseded_y/first/results.json"), {}, has) == \
         "superseded by [multitask/a](multitask/a/)"  # fmt: skip
     assert ri.status_of(Path("x/superseded_z/results.json"), {}, has) == "superseded"  # no results above it
+    # archived: superseded by the folder above the superseded_* one, outside archive/
+    assert ri.status_of(Path("archive/lasa/superseded_x/results.json"), {}, has) == "superseded by [lasa](lasa/)"
+    assert ri.status_of(Path("archive/multitask/a/superseded_y/first/results.json"), {}, has) == \
+        "superseded by [multitask/a](multitask/a/)"  # fmt: skip
+    assert ri.status_of(Path("archive/x/superseded_z/results.json"), {}, has) == "superseded"  # none above it
+    assert ri.status_of(Path("archive/superseded_z/results.json"), {}, has) == "superseded"  # benchmarks/ itself
+    assert ri.status_of(Path("archive/lasa/old/results.json"), {}, has) == "superseded"  # archived, any name
+    partial_archived = {"seeds_done": [10], "preset_config": {"seeds": [10, 11]}}
+    assert ri.status_of(Path("archive/lasa/superseded_x/results.json"), partial_archived, has) == \
+        "superseded by [lasa](lasa/)"  # fmt: skip
     partial = {"seeds_done": [10, 11], "preset_config": {"seeds": [10, 11, 12, 13]}}
     assert ri.status_of(Path("fetchpush/ema/results.json"), partial, has) == "screen"
     done = {"seeds_done": [10, 11, 12, 13], "preset_config": {"seeds": [10, 11, 12, 13]}}

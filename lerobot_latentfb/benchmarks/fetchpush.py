@@ -362,10 +362,13 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
 
 
 def output_dir(preset: str) -> Path:
-    """Where a preset's results go by default; pi_two_seeds, pi's first run, is kept beside pi's report."""
+    """Where a preset's results go by default; pi_two_seeds, pi's first run, superseded by pi, is kept in the archive
+    at the path it had beside pi's report (`results_index`: benchmarks/archive/ holds superseded runs)."""
     if preset == "demo":
         return Path("outputs/demo")
-    return Path("benchmarks/fetchpush") / ("pi/superseded_two_seeds_cap20k" if preset == "pi_two_seeds" else preset)
+    if preset == "pi_two_seeds":
+        return Path("benchmarks/archive/fetchpush/pi/superseded_two_seeds_cap20k")
+    return Path("benchmarks/fetchpush") / preset
 
 
 BENCHMARK = Benchmark(

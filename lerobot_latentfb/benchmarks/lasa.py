@@ -86,19 +86,19 @@ class Preset:
     # The held-out action error is flat (within ±5%) from ≈ 8000 steps while the closed loop still improves. Measured
     # on the σ=0 held-out starts of two earlier evaluations (the 90% check of issue 19 sends a head that misses it
     # back to training):
-    #   - benchmarks/lasa/superseded_min3000 (plateau floor 3000): every head stopped at 3000–9500 steps and success
-    #     rose with the kept step (LatentFB 19% at 4500, 64% at 7500);
-    #   - benchmarks/lasa/superseded_min12000 and superseded_plateau20000 (floors 12000 and 20000, the latter 3 seeds
-    #     per head): every head below 90%, while the env's 5-NN reference policy reaches it.
+    #   - benchmarks/archive/lasa/superseded_min3000 (plateau floor 3000): every head stopped at 3000–9500 steps and
+    #     success rose with the kept step (LatentFB 19% at 4500, 64% at 7500);
+    #   - benchmarks/archive/lasa/superseded_min12000 and superseded_plateau20000 (floors 12000 and 20000, the
+    #     latter 3 seeds per head): every head below 90%, while the env's 5-NN reference policy reaches it.
     # The held-out error cannot pick the step, so every head now trains a fixed budget and the snapshot with the best
     # success from the TRAINING demos' starts (`env.start=train`, episodes `SELECTION_SEED` …: tuning episodes, never
     # scored) is the model evaluated, the same rule for every head. A model whose pick is its last snapshot was still
     # improving: the report marks it as at the cap.
-    # At a 40000-step budget (benchmarks/lasa/superseded_budget40000) 9 of 20 models were picked at their last
-    # snapshot, every head had one, and no comparison had a verdict: the budget doubled, with as many candidates.
-    # At 80000 (benchmarks/lasa/superseded_budget80000) every LatentFB and BC model was picked earlier, but two
-    # MDN models and one MDN+FB model at 80000: a single budget for all heads either leaves the slow learner at the cap
-    # or pays the slow learner's budget for every head. So a head with a model picked at its last snapshot trains
+    # At a 40000-step budget (benchmarks/archive/lasa/superseded_budget40000) 9 of 20 models were picked at their
+    # last snapshot, every head had one, and no comparison had a verdict: the budget doubled, with as many candidates.
+    # At 80000 (benchmarks/archive/lasa/superseded_budget80000) every LatentFB and BC model was picked earlier, but
+    # two MDN models and one MDN+FB model at 80000: a single budget for all heads either leaves the slow learner at the
+    # cap or pays the slow learner's budget for every head. So a head with a model picked at its last snapshot trains
     # again (every seed, from scratch: deterministic, so its first `steps` are the same run) at twice its budget, until
     # none is or the next doubling passes `max_steps`; the report says each head's budget and who stayed at the cap.
     steps: int = 80000  # the first budget of every model
