@@ -63,7 +63,7 @@ def test_tiny_preset_through_the_command_and_report_only(name, tmp_path, capsys)
         assert set(result["results"]) == set(result["preset_config"]["letters"]) and (out / "results.png").is_file()
         arms = {"MDN", "LatentFB", "LatentFB-P (1 frame)", "LatentFB-PI (1 frame)"}
         assert all(set(r["policies"]) == arms for r in result["results"].values())
-        assert "## The latent PI controller vs the P law" in md and "- target, plant noise σ=1: PI's" in md
+        assert "## The latent PI controller vs the P law" in md and "- goal, plant noise σ=1: PI's" in md
     # Re-render from results.json: the same tables, a line saying so, nothing run.
     main([*args, "--report_only=true"])
     again = (out / "RESULTS.md").read_text()

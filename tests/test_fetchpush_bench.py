@@ -3,6 +3,7 @@
 import dataclasses
 import json
 import os
+import re
 import shutil
 import sys
 from pathlib import Path
@@ -71,7 +72,7 @@ def test_tiny_benchmark_writes_results_tables_and_plots(tmp_path):
     for run in saved["runs"].values():
         assert len(run["success"]) == 2 and 0 <= run["auc"] <= 1
     md = write_results(result, out).read_text()
-    assert "(b) by training-set fraction" in md and "(c) ablation" in md and "## Targets" in md
+    assert "(b) by training-set fraction" in md and "(c) ablation" in md and "## Goals" in md
     # The scripted expert is a reference row under the same noise, which is one std for every model.
     assert saved["expert"]["success"][0] == 1.0 and "scripted expert" in md
     assert saved["noise_reference"]["source"].endswith("clean")  # the clean demos' std, as in the study
@@ -103,7 +104,7 @@ def test_the_headline_compares_every_head_at_its_defaults_at_the_seed_level(tmp_
     assert sorted(result["runs"]) == sorted(f"{m}_s{s}" for m in models for s in (0, 1))
     assert result["runs"]["mdn_C20_f100_s0"]["arm"] == "mdn_dart"  # MDN at its rule-derived defaults
     md = write_results(result, out).read_text()
-    section = md.split("## Every head at its shipped defaults, 2 training seeds each")[1].split("## Targets")[0]
+    section = md.split("## Every head at its shipped defaults, 2 training seeds each")[1].split("## Goals")[0]
     assert all(f"| {label} | 2 |" in section for label in ("LatentFB(20)", "MDN+FB(20)", "BC"))
     assert "| MDN(20) | 2 |" in section and "reference" in section
     # LatentFB's collapse count out of its 2 seeds, as compare counts them
@@ -111,9 +112,10 @@ def test_the_headline_compares_every_head_at_its_defaults_at_the_seed_level(tmp_
     c = compare({"LatentFB(20)": seeds}, result["noise_scales"], "LatentFB(20)")
     k = c["arms"]["LatentFB(20)"]["collapse"]["collapsed"]
     assert f" {k} of 2 [" in section.split("| LatentFB(20) | 2 |")[1].split("\n")[0]
-    assert "- LatentFB(20) training-seed SD of the AUC ≤ 3 points: " in md and "- moonshot: LatentFB(20) AUC" in md
+    assert "- LatentFB(20) training-seed SD of the AUC ≤ 3 points: " in md
+    assert "- a stretch goal, LatentFB(20) AUC ≥ 90: " in md
     assert "AUC LatentFB(20) − MDN+FB(20) ≥ +0 points" in md and "AUC LatentFB(20) − MDN(20) ≥ +5 points" in md
-    assert md.split("## Targets")[1].count("none: a model stopped at the step cap") == 3  # the tiny cap stops all
+    assert md.split("## Goals")[1].count("none: a model stopped at the step cap") == 3  # the tiny cap stops all
     assert (out / "robustness.png").is_file()
     # how the episodes fail: the same episodes as the sweeps (each model fails exactly their failed episodes again)
     assert sorted(result["failures"]) == sorted(result["runs"])
@@ -127,7 +129,7 @@ def test_the_headline_compares_every_head_at_its_defaults_at_the_seed_level(tmp_
     assert sorted(result["action_error"]) == sorted(result["runs"])
     assert set(result["action_error"]["bc_C1_f100_s0"]) == {"executed"}
     assert all(e["nearest_skill"] <= e["mean_latent"] for n, e in result["action_error"].items() if "bc_" not in n)
-    held_out = md.split("## Where the held-out action error comes from")[1].split("## Targets")[0]
+    held_out = md.split("## Where the held-out action error comes from")[1].split("## Goals")[0]
     assert all(f"| {name} | " in held_out for name in result["runs"])
 
 
@@ -192,6 +194,8 @@ def test_the_demo_evaluates_the_exported_models_as_their_benchmark_did(tiny_demo
     assert "## Trained live: latentfb_C20_f100_s0 on" in md and "compared with nothing" in md
     assert "**MDN's shipped defaults changed since these models were made** (in optimizer_lr)" in md
     assert "optimizer_lr=0.123" in md  # the settings line: the models' own
+    # a user's first page: its goals in their own words, no tracker's numbering
+    assert "## Goals" in md and not re.search(r"[Ii]ssue|§\d|Targets|moonshot", md)
     capped = [name for name, run in made["runs"].items() if run["plateau_step"] is None]
     assert capped and "none: a model stopped at the step cap" in md  # the tiny cap stops them
     assert "better" not in md.split("## Trained live")[0].split("| LatentFB(20) |")[1].split("\n")[0]

@@ -111,7 +111,7 @@ def test_tiny_ema_preset_decides_on_tuning_seeds_and_episodes(tmp_path, capsys):
                           "config.json").read_text())["ema_decay"] for name in result["training"]}  # fmt: skip
     assert decays == {0.0, 0.9}
     md = (out / "RESULTS.md").read_text()
-    assert "vs LatentFB-EMA, LatentFB-meanz, LatentFB+closed-loop" in md and "## Targets (issue 17)" in md
+    assert "vs LatentFB-EMA, LatentFB-meanz, LatentFB+closed-loop" in md and "## Goals" in md
     assert "TUNING episodes" in md
     assert "## Closed-loop checkpoint selection" in md and (out / "curves.png").is_file()
     assert "Selection success at σ = 0 and at σ = 0.3 (%)" in md

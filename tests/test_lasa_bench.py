@@ -111,7 +111,7 @@ def test_tiny_lasa_preset_through_the_command(tmp_path, capsys):
     mean_config = next((tmp_path / "work" / "tiny" / "train").glob("latentfb_s0/variants/*/config.json"))
     assert json.loads(mean_config.read_text())["sample_latent"] is False
     assert "## Execution diagnosis" in md
-    sections = ("## Heads", "## LatentFB against each head", "## Why episodes fail", "## Per pattern", "## Targets")
+    sections = ("## Heads", "## LatentFB against each head", "## Why episodes fail", "## Per pattern", "## Goals")
     for section in sections:
         assert section in md
     assert (out / "success.png").is_file() and (out / "rollouts.png").is_file()

@@ -55,7 +55,7 @@ def test_tiny_multitask_preset_through_the_command(tmp_path, capsys):
     assert len(json.loads((ckpt / "config.json").read_text())["task_names"]) == 2
     md = (out / "RESULTS.md").read_text()
     sections = ("## Table I", "## Table II", "## Paired comparisons with MDN", "## Table III", "## Table IV")
-    for section in (*sections, "## Table V", "## Execution variants against their trained row", "## Targets"):
+    for section in (*sections, "## Table V", "## Execution variants against their trained row", "## Goals"):
         assert section in md
     assert (out / "skill_usage.png").is_file() and (out / "curves.png").is_file()
     # Table V reads each model's learning curve: its training log, with LatentFB's ELBO terms
@@ -110,7 +110,7 @@ def test_tiny_image_preset_trains_camera_policies_and_perturbs_the_camera(tmp_pa
     # issue 17 §3's camera targets against BC: with one training seed per head they cannot be met
     for target in ("LatentFB success at σ=0 ≥ BC − 5 points", "LatentFB AUC ≥ BC's"):
         line = next(line for line in md.splitlines() if line.startswith(f"- {target}"))
-        assert "(1 training seed(s): the target needs ≥ 3 per head)" in line and "→ met" not in line, line
+        assert "(1 training seed(s): this goal needs ≥ 3 per head)" in line and "→ met" not in line, line
     capsys.readouterr()
 
 
@@ -130,5 +130,5 @@ def test_a_tuning_preset_trains_its_rows_on_the_tuning_episodes_and_states_the_d
     prefix = "- LatentFB-state-recon − LatentFB-camera-recon: AUC"
     line = next(line for line in md.splitlines() if line.startswith(prefix))
     assert "no verdict" in line  # the tiny models stop at their 10-step cap
-    assert "## Targets" not in md and "## Paired comparisons with LatentFB-camera-recon" in md
+    assert "## Goals" not in md and "## Paired comparisons with LatentFB-camera-recon" in md
     capsys.readouterr()

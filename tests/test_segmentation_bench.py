@@ -144,7 +144,8 @@ def test_tiny_segmentation_preset_through_the_command(tmp_path, capsys):
         assert all(len(g) == obs_dim for g in result["results"][name]["latentfb_s0"]["goals"]["decoded"])
     assert set(result["figure"]["runs"]) == set(segmentation.FIGURE_RUNS)
     md = (out / "RESULTS.md").read_text()
-    for section in ("## Heads over the family", "## Targets (issue 21; computed)", "## Per member", "## Training"):
+    for section in ("## Heads over the family", "## Goals (each computed from the per-model scores)", "## Per member",
+                    "## Training"):  # fmt: skip
         assert section in md
     latentfb_arms = [a for a, (head, _) in segmentation.ARMS.items() if head == "latentfb"]
     # the tiny cap stops every model: no verdict anywhere (4 targets an arm, and each option against shipped LatentFB)

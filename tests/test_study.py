@@ -69,7 +69,7 @@ def test_tiny_study_writes_its_report_and_resumes(tmp_path, capsys):
     assert result["arms"]["latentfb_dart"]["skill_switches"][0] is not None
     md = (out / "STUDY.md").read_text()
     for heading in ("## Tuning", "## Convergence", "(a) Demonstration coverage", "(c) ELBO balance",
-                    "(d) Execution", "## Targets"):  # fmt: skip
+                    "(d) Execution", "## Goals"):  # fmt: skip
         assert heading in md
     verdicts = ("better", "worse", "no detectable difference", CAPPED, NO_INTERVAL)  # tiny models hit their cap
     assert any(f"**{v}**" in md for v in verdicts)

@@ -258,7 +258,7 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
         "|---:|---:|---:|",
         *[f"| {n} | {m:.3f} | {sd:.4f} |" for n, m, sd in result["elbo_spread"]],
         "",
-        "## Targets",
+        "## Goals (each computed from the tables above)",
         f"- latentfb training step ≤ 2× an mdn_fb step at the shipped defaults: {sps_fb / sps_lfb:.2f}× → "
         f"{'met' if sps_fb <= 2 * sps_lfb else 'NOT met'}",
         f"- latentfb p50 ≤ 0.2 ms: {fb:.3f} ms → {'met' if fb <= 0.2 else 'NOT met'}",

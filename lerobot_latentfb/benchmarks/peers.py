@@ -397,7 +397,7 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
     p = result["preset_config"]
     plateau = p["plateau"]
     lines = [
-        "# latentfb against ACT and Diffusion on FetchPush (issue 20 §3)", "", *header(result), *reuse_lines(result),
+        "# latentfb against ACT and Diffusion on FetchPush", "", *header(result), *reuse_lines(result),
         "",
         f"FetchPush with `--env.state_split=true` (observation.state: the robot's 10 dims; "
         f"observation.environment_state: the block's and goal's 18), DART demos (σ = {p['dart_noise']}, "
@@ -421,8 +421,8 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
                      f"{sum(t['plateau_step'] is None for t in runs.values())}/{len(runs)} "
                      f"({spec['max_steps'] or plateau['max_steps']}) | {wall:.0f} | "
                      f"{ms['mean']:.2f} / {ms['p50']:.2f} / {ms['p99']:.2f} |")  # fmt: skip
-    lines += ["", *execution_lines(result), "", "## Targets (issue 20 §3; computed)", "", *target_lines(result), "",
-              *arm_lines(result["robustness"]), "",
+    lines += ["", *execution_lines(result), "", "## Goals (each computed from the tables)", "", *target_lines(result),
+              "", *arm_lines(result["robustness"]), "",
               "## Choices", "",
               "- Peers at CPU size (`SMALL_ACT`, `SMALL_DIFFUSION`): LeRobot's default ACT and Diffusion do not train "
               "on 2 cores; each keeps its architecture (ACT's CVAE transformer with action chunks, Diffusion's 1-D "
@@ -439,7 +439,7 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
               "frame's own action (`training.lerobot_held_out_metrics`), in each policy's own normalised units "
               "(Diffusion's MIN_MAX, the others' MEAN_STD), so it ranks a policy's checkpoints, not the policies.",
               "- The arm tables below are the robustness tool's: their verdicts do not know about the step cap. The "
-              "targets above do, and a comparison with a capped model gets none.",
+              "goals above do, and a comparison with a capped model gets none.",
               "- Not run: MT10, because LeRobot 0.6.1's ACT and Diffusion configs take no task string. LeRobot's "
               "default ACT and Diffusion sizes need a GPU machine, and none was lent to the session that ran this.",
               ""]  # fmt: skip

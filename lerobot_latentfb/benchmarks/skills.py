@@ -115,7 +115,7 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
     shorter = lfb["skill_duration"][0] < mdn["skill_duration"][0]
     lines += [
         "",
-        "## Target (issue: LatentFB uses more skills per task and has shorter durations than MDN)",
+        "## Goal: LatentFB uses more skills per task, and shorter ones, than MDN",
         f"- more skills per episode: {lfb['skills_used'][0]:.2f} vs {mdn['skills_used'][0]:.2f} → "
         f"{'met' if more else 'NOT met'}",
         f"- shorter average skill duration: {lfb['skill_duration'][0]:.3f} vs {mdn['skill_duration'][0]:.3f} → "

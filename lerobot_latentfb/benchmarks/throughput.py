@@ -182,7 +182,7 @@ def training_report(result: dict[str, Any], output_dir: Path) -> Path:
     bf16 = next(r for r in rows if r["processes"] == 2 and r["bf16"])
     lines += ["", f"On both cores, seed-batched float32 runs give {fp32['model_steps_per_s'] / pool:.2f}× the "
               f"model-steps per second of today's 2-worker pool, and bfloat16 GEMMs "
-              f"{bf16['model_steps_per_s'] / pool:.2f}× (the issue's target: 2×). The bfloat16 rows change the "
+              f"{bf16['model_steps_per_s'] / pool:.2f}× (the goal: 2×). The bfloat16 rows change the "
               "numerics: they are a speed measurement, not a default.", ""]  # fmt: skip
     return write_lines(lines, output_dir / "RESULTS.md")
 

@@ -290,7 +290,7 @@ def comparison(results: dict[str, dict]) -> list[str]:
         f"{count(lambda r: r['plant']['frechet_mean_relative'][-1])}",
         f"- failures at σ=0 (1 − success): {count(lambda r: 1 - r['observation']['success'][0])}",
         "",
-        "## Targets (from the issue; computed)",
+        "## Goals (each computed from the results above)",
         "",
         *targets(results),
         "",
@@ -315,7 +315,7 @@ def pi_lines(results: dict[str, dict], n_episodes: int) -> list[str]:
         return r[sweep]["frechet_final"][-1] / r["demo_latent_variance"]
 
     o, p = OBS_SCALES[-1], PLANT_SCALES[-1]
-    lines = ["## The latent PI controller vs the P law (issue 18)", "",
+    lines = ["## The latent PI controller vs the P law", "",
              "Both LatentFB, one frame per step (no LSTM: `controller=pi` takes its window from the integral), "
              "otherwise as LatentFB above. Last-step latent Fréchet ÷ tr Σ_demo (the follow-up's claim: PI keeps the "
              "deployment trajectory closer to the training trajectory).", "",
@@ -332,7 +332,7 @@ def pi_lines(results: dict[str, dict], n_episodes: int) -> list[str]:
         mp = float(np.mean([last(r["policies"][P1], sweep) for r in results.values()]))
         mpi = float(np.mean([last(r["policies"][PI1], sweep) for r in results.values()]))
         wins = sum(last(r["policies"][PI1], sweep) <= last(r["policies"][P1], sweep) for r in results.values())
-        lines.append(f"- target, {sweep} noise σ={sigma:g}: PI's last-step relative latent Fréchet ≤ P's (mean over "
+        lines.append(f"- goal, {sweep} noise σ={sigma:g}: PI's last-step relative latent Fréchet ≤ P's (mean over "
                      f"letters): {mpi:.3f} vs {mp:.3f} → {'met' if mpi <= mp else 'NOT met'} (PI ≤ P on {wins}/"
                      f"{len(results)} letters)")  # fmt: skip
     return [*lines, f"- one training seed per arm and {n_episodes} episodes per letter and σ: a difference between two "
@@ -363,7 +363,7 @@ def write_pi_seeds_report(result: dict[str, Any], output_dir: Path) -> Path:
     capped = [name for name, t in training.items() if t["plateau_step"] is None]
     plateau = p["plateau"]
     lines = [
-        "# Writing benchmark: the latent PI controller vs the P law, at the training-seed level (issue 18)", "",
+        "# Writing benchmark: the latent PI controller vs the P law, at the training-seed level", "",
         *header(result), "",
         f"Data: synthetic letters {', '.join(p['letters'])} ({p['n_per_letter']} samples each, generator seed 0; "
         f"`datasets/letters.py`). Held-out letters for the plateau: {p['n_val_per_letter']} per letter, generator "
@@ -405,7 +405,7 @@ def write_pi_seeds_report(result: dict[str, Any], output_dir: Path) -> Path:
             f"| {name} | {a.mean():.3g} | {b.mean():.3g} | {d['mean']:+.3g} [{low}, {high}] | "
             f"{verdict_of(found[name], bool(capped))} | {median} |"
         )
-    lines += ["", "## Targets (issue 18, writing; computed)", ""]
+    lines += ["", "## Goals (each computed from the tables above)", ""]
     for name, *_ in PI_METRICS[1:]:
         d = found[name]
         ok = d["mean"] <= 0 and d["verdict"] != "worse"

@@ -88,7 +88,7 @@ def targets(result: dict[str, Any]) -> list[str]:
         told = CAPPED if capped else "met" if sd is not None and sd <= 0.03 else "NOT met"
         shown = "— (one seed)" if sd is None else f"{100 * sd:.1f}"
         lines.append(f"- LatentFB(20) training-seed SD of the AUC ≤ 3 points: {shown} → {told}")
-        lines.append(f"- moonshot: LatentFB(20) AUC ≥ 90: {100 * lfb['auc'][0]:.1f} → "
+        lines.append(f"- a stretch goal, LatentFB(20) AUC ≥ 90: {100 * lfb['auc'][0]:.1f} → "
                      f"{'met' if lfb['auc'][0] >= 0.9 else 'NOT met'}")  # fmt: skip
     # Each experiment's gap targets (name, arm prefix, reference prefix, needed AUC gap); the first one this preset ran.
     gaps = {
@@ -338,7 +338,7 @@ def write_results(result: dict[str, Any], output_dir: Path) -> Path:
         plot_curves(result, heads, output_dir / "robustness.png", "FetchPush: success vs observation noise")
         lines += failure_lines(result) if "failures" in result else []
         lines += held_out_lines(result) if "action_error" in result else []
-    lines += ["## Targets (from the issue; computed, not typed)", "", *targets(result), ""]
+    lines += ["## Goals (each computed from the tables above)", "", *targets(result), ""]
     path = output_dir / "RESULTS.md"
     path.write_text("\n".join(lines))
     return path

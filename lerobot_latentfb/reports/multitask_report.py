@@ -134,7 +134,7 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
                     *(camera_targets(pooled, scales, result["training"]) if camera and {"LatentFB", "BC"} <= set(arms)
                       else [])]  # fmt: skip
     if target_lines:  # the targets read the benchmark's rows (a tuning run has its decision instead)
-        lines += ["", "## Targets (computed from the tables above)", *target_lines]
+        lines += ["", "## Goals (each computed from the tables above)", *target_lines]
     lines += ["", "![skill usage per task](skill_usage.png)", ""]
     plot_usage(result["skills"], output_dir / "skill_usage.png")
     path = output_dir / "RESULTS.md"
@@ -214,7 +214,7 @@ def camera_targets(pooled: dict[str, np.ndarray], scales: list[float], training:
     no verdict where one of their models stopped at the step cap."""
     d = compare({label: pooled[label] for label in ("LatentFB", "BC")}, scales, "BC")["comparisons"]["LatentFB"]
     seeds = min(len(pooled["LatentFB"]), len(pooled["BC"]))
-    few = f" ({seeds} training seed(s): the target needs ≥ 3 per head)" if seeds < 3 else ""
+    few = f" ({seeds} training seed(s): this goal needs ≥ 3 per head)" if seeds < 3 else ""
     capped = [n for n, t in training.items() if n.startswith(("LatentFB_", "BC_")) and t["plateau_step"] is None]
     s0, auc = d["success"][0], d["auc"]
     return [

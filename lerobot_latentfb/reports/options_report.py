@@ -376,7 +376,7 @@ def write_options_report(result: dict[str, Any], output_dir: Path) -> Path:
     lines = [
         "# FetchPush: LatentFB with the P law (eq. 2) vs the latent PI controller"
         if is_pi
-        else f"# FetchPush: LatentFB at its shipped defaults vs {', '.join(options) or 'its options'} (issue 17 §2)",
+        else f"# FetchPush: LatentFB at its shipped defaults vs {', '.join(options) or 'its options'}",
         "",
         *header(result),
         f"- data: {n_train['dart']} DART demos kept of {p['n_demos']} (execution noise {p['dart_noise']}, clean "
@@ -407,7 +407,7 @@ def write_options_report(result: dict[str, Any], output_dir: Path) -> Path:
     if cap:
         lines += [f"> **{len(cap)} models stopped at the step cap** ({', '.join(cap)}): a comparison with them "
                   "gets no verdict.", ""]  # fmt: skip
-    lines += [f"## Targets (issue {18 if is_pi else 17})", "", *targets(result, comps), ""]
+    lines += ["## Goals (each computed from the tables below)", "", *targets(result, comps), ""]
     for kind, c in comps.items():
         lines += [f"## {kind}: {KIND_AXIS.get(kind, kind)}", "", *kind_table(c, bool(cap)), ""]
         if kind == "bias" and is_pi:

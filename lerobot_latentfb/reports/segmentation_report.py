@@ -39,8 +39,8 @@ CHOICES = [
     "candidates, since an unused skill's goal is never pulled toward a state. Observation space, not state space: "
     "for a nonlinear member the true goals are pushed through its known observation map rather than the decoded "
     "goals through an inverse it does not have; the spread is the true goals' in that space.",
-    "- The issue's 2-skill system is the family's C = 2 member(s) here (`datasets/switching_system.py` writes no "
-    "sidecar, so it cannot run in the closed loop).",
+    "- The 2-skill system of the goals above is the family's C = 2 member(s) here (`datasets/switching_system.py` "
+    "writes no sidecar, so it cannot run in the closed loop).",
     "- Closed-loop truth: LeRobot's rollout returns no `info`, so each step's true skill is the env's `info` of a "
     "replay of the recorded actions from the same reset seed (the plant is deterministic).",
 ]
@@ -182,7 +182,7 @@ def arm_targets(result: dict[str, Any], arm: str, members: list[str]) -> list[st
     if arm != "latentfb" and "latentfb" in result["heads"]:  # an option against the shipped LatentFB
         d = crossed_interval(seed_table(result, arm, posterior_ari, members),
                              seed_table(result, "latentfb", posterior_ari, members), bounds=(-2.0, 2.0))  # fmt: skip
-        lines.append(f"- {name} posterior ARI − shipped LatentFB's over the family (not a target): {cell(d)} → "
+        lines.append(f"- {name} posterior ARI − shipped LatentFB's over the family (not a goal): {cell(d)} → "
                      f"{paired_verdict(d, capped(result, (arm, 'latentfb'), members))}")  # fmt: skip
     exact = [g == 0 for g in sum(gaps.values(), [])]
     lines.append(
@@ -213,7 +213,7 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
     p, members = result["preset_config"], list(result["members"])
     split = next(iter(result["members"].values()))["split"]
     lines = [
-        "# Segmentation benchmark: do the learned skills mean something? (issue 21)",
+        "# Segmentation benchmark: do the learned skills mean something?",
         "",
         *header(result),
         *reuse_lines(result),
@@ -242,7 +242,7 @@ def write_report(result: dict[str, Any], output_dir: Path) -> Path:
         "",
         *family_table(result, members),
         "",
-        "## Targets (issue 21; computed)",
+        "## Goals (each computed from the per-model scores)",
         "",
         *targets(result, members),
         "",

@@ -141,7 +141,7 @@ def target_lines(result: dict[str, Any], comparisons: list[dict[str, Any]]) -> l
         s0 = row["rows"][0]["mean"]
         lines.append(f"- LatentFB success at σ=0 ≥ 95%: {pct(s0)}% → {'met' if s0 >= 0.95 else 'NOT met'}")
         auc = row["auc"]["mean"]
-        lines.append(f"- Moonshot AUC ≥ 90%: {pct(auc)}% → {'met' if auc >= 0.9 else 'NOT met'}")
+        lines.append(f"- a stretch goal, LatentFB AUC ≥ 90%: {pct(auc)}% → {'met' if auc >= 0.9 else 'NOT met'}")
     for ref, need, name in (("mdn_dart", 0.08, "MDN"), ("bc_dart", 0.08, "BC"), ("mdn_fb_dart", 0.0, "MDN+FB")):
         c = find("heads_dart", ref)
         if c:
@@ -304,7 +304,7 @@ def write_study(result: dict[str, Any], output_dir: Path) -> Path:
         plot_section(result, labels, output_dir / f"{key}.png", SECTIONS[key][0].split(":")[0])
         lines += [f"![{key}]({key}.png)", ""]
         comparisons += sec
-    lines += ["## Targets (computed from the comparisons above)", "", *target_lines(result, comparisons), ""]
+    lines += ["## Goals (each computed from the comparisons above)", "", *target_lines(result, comparisons), ""]
     plot_learning_curves(result, output_dir / "learning_curves.png")
     (output_dir / "study_report.json").write_text(json.dumps(comparisons, indent=1))
     path = output_dir / "STUDY.md"
