@@ -44,7 +44,8 @@ The finding: one computed line per kind of result, from the results file alone (
 - skills: each model's skills used per episode (mean);
 - writing: each policy's success at σ = 0, the mean over letters (and over training seeds, " s<n>" in its name);
 - latency: each select_action row's p50 in ms;
-- soak: the runs, their steps, and how many ended with non-finite parameters or a loss error.
+- soak: the runs, their steps, and how many ended with non-finite parameters or a loss error;
+- coverage: how many scenarios read as expected, the range of those expected nominal, and the too-narrow ones.
 "—" where none can be computed: an unknown benchmark, or a results file without the keys its kind reads (an older
 schema); the row is still there.
 """
@@ -246,6 +247,15 @@ def throughput_finding(result: dict[str, Any]) -> str:
     return f"CPU share of a robustness sweep, %: {listing({k: v / total for k, v in result['buckets'].items()})}"
 
 
+def coverage_finding(result: dict[str, Any]) -> str:
+    rows = result["rows"]
+    nominal = [r["coverage"] for r in rows if r["expect"] == "nominal"]
+    narrow = [r for r in rows if r["reading"] == "too narrow"]
+    lowest = f", the lowest {min(r['coverage'] for r in narrow):.3f}" if narrow else ""
+    return (f"{sum(r['as_expected'] for r in rows)} of {len(rows)} scenarios as expected; the {len(nominal)} expected "
+            f"nominal cover {min(nominal):.3f}–{max(nominal):.3f}; {len(narrow)} too narrow{lowest}")  # fmt: skip
+
+
 FINDINGS: dict[str, Callable[[dict[str, Any]], str]] = {
     "fetchpush": fetchpush_finding,
     "lasa": lasa_finding,
@@ -257,6 +267,7 @@ FINDINGS: dict[str, Callable[[dict[str, Any]], str]] = {
     "latency": latency_finding,
     "soak": soak_finding,
     "throughput": throughput_finding,
+    "coverage": coverage_finding,
 }
 
 
