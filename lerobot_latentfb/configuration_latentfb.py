@@ -106,15 +106,11 @@ class LatentFBConfig(PreTrainedConfig):
     pretrained_backbone_weights: str | None = None
     image_feature_dim: int = 64  # features per camera after pooling + projection (part of o: see the README)
     resize_shape: tuple[int, int] | None = None  # (H, W) every camera is resized to by the preprocessor
-    # (h, w) window the image encoder reads, as LeRobot's Diffusion: random per frame in training (shift
-    # augmentation), the centre at eval. In the model, not the preprocessor, because the preprocessor also runs at
-    # eval, where the window must not move. None = the whole frame.
+    # (h, w) window the image encoder reads, random in training and the centre at eval; None = the whole frame.
     crop_shape: tuple[int, int] | None = None
     crop_is_random: bool = True  # the training window is random (False: the centre, as at eval)
 
-    # Task / language conditioning: an embedding of the frame's task string, concatenated with o before the trunk.
-    # Off by default, so policies trained before it existed (the writing task's per-letter tasks) train as they
-    # did; a multi-task dataset with it off gets a warning.
+    # Task / language conditioning. Off by default, so policies trained before it existed train as they did.
     task_encoder: str = "none"  # none | table (a learned row per dataset task) | text (a frozen local text model)
     task_embedding_dim: int = 32  # width of a task's embedding (text: a learned projection to it)
     task_names: list[str] = field(default_factory=list)  # the table's rows: the dataset's tasks, in task_index order
@@ -129,72 +125,39 @@ class LatentFBConfig(PreTrainedConfig):
     latent_dim: int = 16  # S: latent state dimension (paper FetchPush: 16)
     hidden_dims: tuple[int, ...] | None = None  # encoder / decoder MLP widths (paper BC: 2 × 256; HEAD_DEFAULTS)
     std_floor: float = 1e-4  # floor added after softplus to the latent stds (encoder σ, Σ_dec, σ_z)
-    # Floor of the action stds σ_u(z, c) / MDN σ_i(z), in normalised action units (robomimic: 1e-4).
-    # A tiny floor lets exactly repeated actions (a scripted expert's zeros) become density spikes worth
-    # +9 nats per dimension, which pull the switcher's argmax onto them; 0.05 measured far better on FetchPush.
+    # Floor of the action stds σ_u(z, c) / MDN σ_i(z), normalised units (robomimic: 1e-4); 0.05 measured better.
     action_std_floor: float = 0.05
     mdn_tanh_means: bool = False  # mdn only: tanh-bound the component means μ_c(z) (robomimic style)
-    # Not in the paper: the authors' follow-up turns each feedback skill into a latent PI controller, u_c =
-    # K_c(g_c − z_t) + K^I_c I_c with I_c the clamped sum of (g_c − z_τ) over the last integral_window steps
-    # (`equations.windowed_integral`): an integral cancels a slowly varying disturbance such as a sensor offset.
-    # Training reads windows of integral_window consecutive frames (LeRobot delta timestamps); K^I starts at 0 (= p).
+    # Not in the paper: the authors' follow-up's latent PI controller; an integral cancels a slow disturbance.
     controller: str = "p"  # p | pi (latentfb and mdn_fb; p is the paper's eq. 2)
     integral_window: int = 10  # W: the steps the integral sums, in training windows and in execution alike
     integral_limit: float = 5.0  # anti-windup: each latent dimension of I_c is clamped to ±this
 
-    # Not in the paper (its future work, an automatic skill count): prune a skill once the running mean of its share
-    # of the training posterior q(δ|z,u) falls below skill_prune_mass; a pruned skill leaves p(δ|z) and the mixture for
-    # good, in training and execution (heads.SkillHead.track_mass). The checkpoint keeps which skills are alive.
+    # Not in the paper (its future work, an automatic skill count): prune a skill whose posterior share falls low.
     skill_prune_mass: float = 0.0  # τ_prune, a share of the posterior mass; 0 = off (the paper's fixed C)
     skill_prune_after: int = 500  # training steps before any skill may be pruned (the running mean warms up)
-    # Not in the paper: a warning, at training time, of FetchPush's closed-loop collapse, which neither the loss nor the
-    # held-out action error shows (evaluation/collapse.py). Every 50 training steps the policy reads the share of its
-    # batch where the switcher's argmax p(δ|μ(o)) differs from the posterior's q(δ|μ(o),u); a checkpoint saved from step
-    # 20000 on with their running mean above this share warns once. 0.16: on the collapse diagnostic's 16 models the
-    # two collapsed ones read 17.2% and 20.1% on training frames, the others 11.2–14.3%, the best cut 15.8%
-    # (benchmarks/fetchpush/collapse/RESULTS.md). Calibrated on FetchPush only; 0 = off. bc has no switcher: it reads
-    # nothing.
+    # Not in the paper: a training-time warning of FetchPush's closed-loop collapse (evaluation/collapse.py).
     switch_miss_warning: float = 0.16  # a share of training frames in [0, 1); 0 = off
 
     # Loss (−ELBO of eq. 14; weights default to 1 = the paper's ELBO).
-    # Reparameterised z ~ q(z|o) samples per datapoint (authors' code: 10; the paper gives no number). 1 is the
-    # VAE default: an unbiased ELBO estimate at batch 256, and a step 1.85× an mdn_fb step instead of 7×
-    # (benchmarks/latency.md, which also reports the estimate's variance at 1 and 10 samples).
-    n_latent_samples: int = 1
+    # Not the authors' code's 10 samples: 1, the VAE default, an unbiased ELBO estimate at a fraction of the cost.
+    n_latent_samples: int = 1  # reparameterised z ~ q(z|o) samples per datapoint (authors' code: 10)
     recon_weight: float | None = None  # weight of E_q[log p(o|z)] (paper 1; latentfb default 0.1, HEAD_DEFAULTS)
     action_weight: float = 1.0  # weight of E_q[Σ_c q(δ=c|z,u) log p(u|δ=c,z)]
     kl_z_weight: float | None = None  # weight of KL(q(z|o) ‖ p(z)) (paper 1; latentfb default 0.1, HEAD_DEFAULTS)
     kl_delta_weight: float = 1.0  # weight of E_q[KL(q(δ|z,u) ‖ p(δ|z))]
-    # What p(o|z) reconstructs with cameras (the paper does not say): the state alone (False, the default), or the
-    # state and each camera's pooled features (True, the default until the image_recon tuning run). Why: the pooled
-    # features are a learned, detached target with no fixed scale, and Σ_dec can shrink onto its near-constant
-    # dimensions down to std_floor (+8 nats each), so that term outweighed the action term, drove the held-out loss
-    # the plateau rule reads, and spiked when the features moved (benchmarks/multitask/image_seeds, Table V). False
-    # won the tuning run by more than it detects (benchmarks/multitask/image_recon, 8 tuning seeds per arm).
+    # The paper does not say; False won the image_recon tuning run (camera features outweighed the action term).
     recon_cameras: bool = False  # the decoder's target o: the state (False) | state ⊕ camera features (True)
-    # Not in the paper: issue 17's candidates that act in the first steps, where FetchPush's closed-loop collapse
-    # starts (benchmarks/fetchpush/ema, schedule). Both change only the KL(z) term the optimizer sees (latentfb); the
-    # logged ELBO stays eq. 14's. KL warm-up (Bowman et al. 2016) lets q(z|o) fit the actions before the prior pulls;
-    # free bits (Kingma et al. 2016) stop the pull on a latent dimension carrying under λ nats (`equations`).
+    # Not in the paper: reliability candidates acting in the first steps, where the closed-loop collapse starts.
     kl_warmup_steps: int = 0  # N: KL(z)'s weight × min(1, t / N) at step t; 0 = off (the paper's fixed weight)
     kl_free_bits: float = 0.0  # λ nats per latent dimension, KL(z) = Σ_d max(λ, batch-mean KL_d); 0 = off
-    # Not in the paper (issue 17's "goals initialised at k-means centres of the data's encoder means"): at the first
-    # training batch, G = k-means centres (k-means++ then Lloyd) of that batch's encoder means μ(o), so every skill's
-    # goal starts inside the data's latent cloud; a N(0, I) goal far from it draws no posterior mass and can stay
-    # unused. The gains keep their init: K ~ N(0, 1/S) maps (g − z) of unit scale to the normalised action's scale.
+    # Not in the paper: goals at k-means centres of the encoder means, so no skill's goal starts far from the data.
     goal_init: str = "random"  # random (G ~ N(0, I)) | kmeans (feedback heads: latentfb, mdn_fb)
-    # Not in the paper (issue "No collapsed seed", a switcher for rare decisions): f_switcher as an MLP on z with these
-    # hidden widths. The paper's one linear layer draws straight boundaries between skills in z; stopping at the goal
-    # is a decision in a region of a few % of the frames (evaluation/collapse.py), which one boundary may not carve.
+    # Not in the paper: an MLP switcher, for the rare stop-at-the-goal decision one linear boundary may not carve.
     switcher_hidden_dims: tuple[int, ...] = ()  # f_switcher's hidden widths; () = the paper's linear layer
-    # Not in the paper (the same issue): the KL(q(δ|z,u) ‖ p(δ|z)) term the switcher learns from, each frame weighted by
-    # its posterior skills' batch usage^(−β) (`equations.skill_balance_weights`), so the few frames where the demo hands
-    # over to a rare skill are not drowned out by the frames of the common ones. latentfb only (its KL(δ) term).
+    # Not in the paper: KL(δ) frames weighted by skill usage^(−β), so hand-overs to rare skills are not drowned.
     switcher_balance: float = 0.0  # β ≥ 0; 0 = eq. 14's unweighted term, 1 = inverse usage
-    # Not in the paper (the same issue, goal-reaching skills): no push skill's law K_c(g_c − z) stopped at the goal, so
-    # stopping was left to the switcher. This weighs a penalty on demo transitions that move the latent away from the
-    # active skills' goals (`equations.goal_descent_penalty`), so that a skill's goal is where its segments head.
-    # Training reads each frame with its predecessor; feedback heads (latentfb, mdn_fb), the P law, no history.
+    # Not in the paper: penalise demo transitions leaving the active goals, so a skill's goal is where it heads.
     goal_descent_weight: float = 0.0  # λ_V ≥ 0; 0 = off (eq. 14 alone)
 
     # Execution (Algorithm 1).
@@ -211,33 +174,18 @@ class LatentFBConfig(PreTrainedConfig):
     # Training preset (paper: Adam, lr 1e-4, batch 32; the head defaults were tuned at batch 256).
     optimizer_lr: float | None = None  # Adam learning rate η (HEAD_DEFAULTS: 1e-3 or 3e-4)
     optimizer_weight_decay: float = 0.0  # Adam weight decay
-    # Issue 17's "gradient-norm clipping" candidate, a named option: the default is what LeRobot's AdamConfig clips at
-    # (and so what every model so far was trained with); the paper does not say. The trainers log the unclipped norm
-    # (`grad_norm`), so a tuning run can set a clip that acts.
+    # The paper does not say: LeRobot's AdamConfig clip, which every model so far was trained with.
     optimizer_grad_clip_norm: float = 10.0  # max ‖∇θ‖₂ per step (LeRobot's default)
-    # Issue 17's "per-group learning rates" candidate, named options (the paper trains every parameter at one η): the
-    # switcher p(δ|z) and the feedback law (goals G, gains K, K^I) at their own share of η; the encoder, decoder, prior
-    # and the std heads stay at η. Why: a collapsed FetchPush seed was good at its early snapshots and lost it while
-    # its held-out action error still fell (benchmarks/fetchpush/ema_cap80k), so the question is which group drifts.
+    # Not in the paper (one η): the switcher's and the feedback law's own share of η; measured, off.
     switcher_lr_scale: float = 1.0  # η_switcher / η
     feedback_lr_scale: float = 1.0  # η_{G,K} / η (feedback heads: latentfb, mdn_fb)
-    # Not in the paper: execute an exponential moving average of the weights, θ̄ ← d θ̄ + (1 − d) θ after every
-    # optimizer step (`equations.ema_update`, in LeRobot's `policy.update()` hook), as LeRobot's earlier Diffusion and
-    # most current BC work do. Why: FetchPush snapshots 2000 steps apart swing by tens of points of closed-loop AUC
-    # (benchmarks/fetchpush/ema/curves.png, issue 17). Execution and the held-out action error read the average; the
-    # optimizer trains the weights themselves. Measured there: it did not move the seeds out of their basins.
+    # Not in the paper: execute a moving average of the weights, as LeRobot's Diffusion does; measured, off.
     ema_decay: float = 0.0  # d; 0 = off (the paper executes the trained weights)
-    # Not in the paper (a constant η): issue 17's "lr warm-up and cosine decay", as LeRobot's pi0 preset builds it
-    # (`CosineDecayWithWarmupSchedulerConfig`): a linear warm-up to η, a cosine decay to η · lr_final_factor over
-    # lr_decay_steps, then held there, so the plateau trainer still meets a plateau after the decay. Why: a constant
-    # η keeps the weights moving by a step-sized amount. Measured on FetchPush's tuning seeds
-    # (benchmarks/fetchpush/schedule): no detectable difference, and the closed-loop collapse stays; off.
+    # Not in the paper (a constant η): LeRobot's pi0 warm-up and cosine decay; measured, off.
     lr_warmup_steps: int = 0  # linear warm-up steps to η; 0 = none
     lr_decay_steps: int = 0  # cosine decay steps from η to η · lr_final_factor; 0 = constant η (the paper)
     lr_final_factor: float = 0.01  # the decayed lr as a share of η
-    # Not in the paper (numerics, not the model): the training loss's GEMMs in bfloat16 under autocast, the weights, the
-    # optimizer and every evaluation in float32. Why: on this CPU (avx512_bf16) it is the one measured route to 2× the
-    # training seeds per hour (benchmarks/throughput/training); `--preset=bf16` measures what it does to the models.
+    # Not in the paper (numerics, not the model): bf16 training GEMMs, the measured route to 2× seeds per hour.
     train_bf16: bool = False  # bf16 autocast of the training forward and backward; False = float32 (the paper's)
 
     # Hub: off by default, so training never asks for a repo id (LeRobot's default is True).
