@@ -27,7 +27,7 @@ def test_registry_presets_and_default_folders():
 
 
 def test_unknown_benchmark_or_preset_lists_the_known_ones(capsys):
-    known = r"\['fetchpush', 'lasa', 'latency', 'multitask', 'peers', 'segmentation', 'skills', 'soak'"
+    known = r"\['coverage', 'fetchpush', 'lasa', 'latency', 'multitask', 'peers', 'segmentation', 'skills', 'soak'"
     with pytest.raises(LatentFBError, match=r"benchmark: expected one of " + known):
         run(BenchConfig(benchmark="nope"))
     with pytest.raises(LatentFBError, match=r"preset: expected one of \['default', 'tiny'\] for --benchmark=skills"):
