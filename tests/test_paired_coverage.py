@@ -9,6 +9,7 @@ coverage check able to fail), and an arm mean needs its episode term.
 """
 
 import json
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -45,9 +46,8 @@ def committed() -> dict:
 def test_the_committed_coverages_are_as_expected(committed):
     """Every row of the committed report: its scenario is the code's (same grid, same order), and its coverage is
     what the scenario expects; the failure names each row that is not, with its coverage."""
-    preset = cov.Preset(**{k: tuple(map(tuple, v)) if k == "seed_counts" else tuple(v) if isinstance(v, list) else v
-                           for k, v in committed["preset_config"].items()})  # fmt: skip
-    assert preset == cov.PRESETS[committed["preset"]]
+    preset = cov.PRESETS[committed["preset"]]
+    assert committed["preset_config"] == json.loads(json.dumps(asdict(preset)))
     names = [s.name for s in cov.scenarios(preset.seed_counts)]
     assert [r["name"] for r in committed["rows"]] == names, "rerun `latentfb-bench --benchmark=coverage`"
     expected = {s.name: s.expect for s in cov.scenarios(preset.seed_counts)}

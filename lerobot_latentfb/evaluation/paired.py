@@ -572,7 +572,7 @@ def tuning_rule(
         rows[name] = {"auc": float(y.mean()), "gain": d["mean"], "low": d["low"], "high": d["high"],
                       "detectable": resolution, "wins": bool(d["low"] is not None and d["low"] > 0)}  # fmt: skip
     if baseline:
-        chosen = max(rows, key=lambda name: rows[name]["auc"])
+        chosen = best_point_rule(checked, x_scales)["chosen"]
     else:
         winners = [name for name, row in rows.items() if row["wins"]]
         chosen = max(winners, key=lambda name: rows[name]["auc"]) if winners else default
@@ -592,9 +592,8 @@ def best_point_rule(candidates: Mapping[str, np.ndarray], scales: Sequence[float
     """
     x_scales = check_scales(scales)
     checked = check_arms(candidates, x_scales, next(iter(candidates), ""))
-    weights = auc_weights(x_scales)
     rows = {}
     for name, x in checked.items():
-        per_seed = np.einsum("tse,s->t", x, weights) / x.shape[2]
+        per_seed = np.atleast_1d(auc_of_curves(x_scales, x.mean(axis=2)))  # (T,): each seed's success curve's AUC
         rows[name] = {"auc": float(per_seed.mean()), "per_seed_auc": per_seed.tolist()}
     return {"chosen": max(rows, key=lambda name: rows[name]["auc"]), "rows": rows}

@@ -150,9 +150,13 @@ def best_lines(result: dict[str, Any], c: dict[str, Any], cap: list[str], missin
         rule = best_point_rule({arm: x[arm] for arm in names}, result["scales"]["gauss"])
         head_capped = [m for m in cap if result["models"].get(m) in names]
         best = rule["chosen"]
-        told = (f"no verdict ({CAPPED})" if head_capped else f"no decision (a partial run: seeds {missing} not done)"
-                if missing else f"{best}: {head}'s shipped defaults take "
-                f"{ {k: v for k, v in options[best].items() if k != 'head'} or 'nothing new'}")  # fmt: skip
+        settings = {k: v for k, v in options[best].items() if k != "head"} or "nothing new"
+        if head_capped:
+            told = f"no verdict ({CAPPED})"
+        elif missing:
+            told = f"no decision (a partial run: seeds {missing} not done)"
+        else:
+            told = f"{best}: {head}'s shipped defaults take {settings}"
         aucs = ", ".join(f"{arm} {100 * row['auc']:.1f}" for arm, row in rule["rows"].items())
         lines.append(f"- {head} at its best (the highest mean tuning AUC, no tie rule): {aucs} → {told}")
     return lines
